@@ -1,0 +1,51 @@
+#include "client/cpp/cli/cli_io.h"
+
+#include <cstdio>
+
+namespace tetflow::cli {
+
+absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const ParsedArgs& args,
+                                             ReadReport* report) {
+  ReadOptions ro;
+  if (args.has("format")) {
+    auto f = ParseFormatName(args.get("format"));
+    if (!f.ok()) return f.status();
+    ro.format = *f;
+  }
+  ro.validate.allow_degenerate = args.has("allow-degenerate");
+  ReadReport local;
+  auto m = ReadMesh(path, ro, report ? report : &local);
+  if (m.ok()) {
+    const ReadReport& r = report ? *report : local;
+    if (r.reoriented > 0)
+      std::fprintf(stderr, "tetflow: %s: %zu tets were negatively oriented and were reordered\n",
+                   path.c_str(), r.reoriented);
+    for (const auto& line : r.ignored) std::fprintf(stderr, "tetflow: %s: %s\n", path.c_str(), line.c_str());
+  }
+  return m;
+}
+
+absl::Status WriteMeshForCli(const SegmentedMesh& mesh, const std::string& path,
+                             const ParsedArgs& args) {
+  WriteOptions wo;
+  if (args.has("out-format")) {
+    auto f = ParseFormatName(args.get("out-format"));
+    if (!f.ok()) return f.status();
+    wo.format = *f;
+  }
+  wo.binary = args.has("binary");
+  wo.compress = args.has("compress");
+  return WriteMesh(mesh, path, wo);
+}
+
+namespace {
+int Report(const absl::Status& s) {
+  std::fprintf(stderr, "tetflow: %s\n", std::string(s.message()).c_str());
+  return s.code() == absl::StatusCode::kInvalidArgument ? kBadInput : kIoError;
+}
+}  // namespace
+
+int ReportReadError(const absl::Status& s) { return Report(s); }
+int ReportWriteError(const absl::Status& s) { return Report(s); }
+
+}  // namespace tetflow::cli

@@ -1,0 +1,23 @@
+// Reading and writing meshes for the command line: --format / --allow-degenerate flags, and
+// errors printed as "tetflow: PATH:LINE: what" with the right exit code.
+#pragma once
+
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "client/cpp/cli/command.h"
+#include "core/io/mesh_io.h"
+
+namespace tetflow::cli {
+
+// Honours --format FORMAT (input format override) and --allow-degenerate.
+absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const ParsedArgs& args,
+                                             ReadReport* report = nullptr);
+// Honours --out-format FORMAT, --binary, --compress.
+absl::Status WriteMeshForCli(const SegmentedMesh& mesh, const std::string& path,
+                             const ParsedArgs& args);
+// Prints the error and returns kBadInput or kIoError.
+int ReportReadError(const absl::Status& s);
+int ReportWriteError(const absl::Status& s);
+
+}  // namespace tetflow::cli

@@ -1,0 +1,171 @@
+#include "core/pipeline/options.h"
+
+#include <charconv>
+#include <variant>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+
+namespace tetflow {
+namespace {
+
+using Member = std::variant<bool ImproveOptions::*, int ImproveOptions::*,
+                            double ImproveOptions::*, std::string ImproveOptions::*>;
+
+struct Entry {
+  OptionInfo info;
+  Member member;
+};
+
+Entry B(std::string name, bool ImproveOptions::*m, std::string doc) {
+  return {{std::move(name), OptionInfo::Type::kBool, "", 0, 1, {}, std::move(doc)}, m};
+}
+Entry I(std::string name, int ImproveOptions::*m, int lo, int hi, std::string doc) {
+  return {{std::move(name), OptionInfo::Type::kInt, "", double(lo), double(hi), {}, std::move(doc)}, m};
+}
+Entry D(std::string name, double ImproveOptions::*m, double lo, double hi, std::string doc) {
+  return {{std::move(name), OptionInfo::Type::kDouble, "", lo, hi, {}, std::move(doc)}, m};
+}
+Entry C(std::string name, std::string ImproveOptions::*m, std::vector<std::string> choices,
+        std::string doc) {
+  return {{std::move(name), OptionInfo::Type::kChoice, "", 0, 0, std::move(choices), std::move(doc)}, m};
+}
+
+std::string FormatValue(const ImproveOptions& o, const Member& m) {
+  return std::visit(
+      [&](auto ptr) -> std::string {
+        const auto& v = o.*ptr;
+        using T = std::decay_t<decltype(v)>;
+        if constexpr (std::is_same_v<T, bool>) return v ? "true" : "false";
+        else if constexpr (std::is_same_v<T, int>) return absl::StrCat(v);
+        else if constexpr (std::is_same_v<T, double>) {
+          char buf[32];  // shortest text that reads back to the same double
+          auto r = std::to_chars(buf, buf + sizeof buf, v);
+          return std::string(buf, r.ptr);
+        }
+        else return v;
+      },
+      m);
+}
+
+const std::vector<Entry>& Entries() {
+  static const std::vector<Entry>* entries = [] {
+    using O = ImproveOptions;
+    auto* e = new std::vector<Entry>{
+        I("outer_iterations", &O::outer_iterations, 1, 1000, "rounds of geometric then topological improvement"),
+        B("stop_when_stalled", &O::stop_when_stalled, "stop early when a round no longer raises the worst quality"),
+        I("threads", &O::threads, 0, 1024, "worker threads, 0 = all cores; the result is the same for any count"),
+        D("feature_angle", &O::feature_angle, 0, 180, "degrees: an interface edge whose two triangles of one patch bend more than this is a curve (kept sharp)"),
+        D("max_interface_distance", &O::max_interface_distance, 0, 10, "how far a surface or curve vertex may move from the input interface, in input mean edge lengths: lower keeps interfaces tight, higher lets fairing work harder"),
+        D("max_volume_change", &O::max_volume_change, 0, 0.5, "largest relative volume change allowed per label"),
+        B("curve_fairing", &O::curve_fairing, "fair curves by averaged curvature flow, eqs. (2)-(5)"),
+        I("curve_fairing_iterations", &O::curve_fairing_iterations, 0, 1000, "explicit Euler steps of eq. (5) per round"),
+        D("curve_fairing_step", &O::curve_fairing_step, 0, 1, "time step tau of eq. (5), in units of the local edge length squared"),
+        B("curve_regularization", &O::curve_regularization, "even out curve vertices by the tangential flow, eqs. (6)-(8)"),
+        I("curve_regularization_iterations", &O::curve_regularization_iterations, 0, 1000, "steps of eq. (8) per round"),
+        D("curve_regularization_step", &O::curve_regularization_step, 0, 1, "time step of eq. (8), relative"),
+        B("patch_fairing", &O::patch_fairing, "fair patches by volume-preserving averaged mean curvature flow, eq. (14)"),
+        I("patch_fairing_iterations", &O::patch_fairing_iterations, 0, 1000, "explicit steps of eq. (14) per round"),
+        D("patch_fairing_step", &O::patch_fairing_step, 0, 1, "time step of eq. (14), in units of the local edge length squared"),
+        B("patch_regularization", &O::patch_regularization, "regularize patch triangles by the tangential flows, eq. (16)"),
+        I("patch_regularization_iterations", &O::patch_regularization_iterations, 0, 1000, "steps of eq. (16) per round"),
+        D("patch_regularization_step", &O::patch_regularization_step, 0, 1, "time step of eq. (16), relative"),
+        B("local_h", &O::local_h, "Remark 2: use a local target edge length h_i instead of the global h"),
+        B("interior_smoothing", &O::interior_smoothing, "move interior vertices to improve their tets, §3.5"),
+        I("interior_iterations", &O::interior_iterations, 0, 1000, "sweeps over interior vertices per round"),
+        C("interior_objective", &O::interior_objective, {"paper", "worst"}, "paper: descend eq. (17)'s energy; worst: raise the worst Q around each vertex"),
+        B("topology", &O::topology, "flips and edge removal, §3.6"),
+        I("topology_passes", &O::topology_passes, 0, 1000, "passes of Algorithm 1 per round"),
+        D("flip_threshold", &O::flip_threshold, 0, 1, "epsilon of Algorithm 1: tets with Q below it are improved by reconnection"),
+        D("coplanar_angle", &O::coplanar_angle, 0, 30, "degrees: an interface flip may replace two triangles only when they are this close to coplanar"),
+        B("edge_removal", &O::edge_removal, "remove edges by retriangulating their ring (Shewchuk)"),
+        B("interface_flips", &O::interface_flips, "allow flips and edge removal on interfaces (Fig. 6)"),
+    };
+    const ImproveOptions defaults;
+    for (Entry& x : *e) x.info.default_value = FormatValue(defaults, x.member);
+    return e;
+  }();
+  return *entries;
+}
+
+const Entry* Find(absl::string_view name) {
+  for (const Entry& e : Entries())
+    if (e.info.name == name) return &e;
+  return nullptr;
+}
+
+std::string Range(const OptionInfo& i) {
+  switch (i.type) {
+    case OptionInfo::Type::kBool: return "true or false";
+    case OptionInfo::Type::kInt: return absl::StrFormat("an integer in [%g, %g]", i.min, i.max);
+    case OptionInfo::Type::kDouble: return absl::StrFormat("a number in [%g, %g]", i.min, i.max);
+    case OptionInfo::Type::kChoice: return absl::StrCat("one of ", absl::StrJoin(i.choices, ", "));
+  }
+  return "";
+}
+
+}  // namespace
+
+const std::vector<OptionInfo>& OptionTable() {
+  static const std::vector<OptionInfo>* table = [] {
+    auto* t = new std::vector<OptionInfo>;
+    for (const Entry& e : Entries()) t->push_back(e.info);
+    return t;
+  }();
+  return *table;
+}
+
+absl::Status SetOption(ImproveOptions& options, absl::string_view name, absl::string_view value) {
+  const Entry* e = Find(name);
+  if (e == nullptr) return absl::InvalidArgumentError(absl::StrCat("unknown option '", name, "'"));
+  const OptionInfo& i = e->info;
+  const std::string v = absl::AsciiStrToLower(absl::StripAsciiWhitespace(value));
+  auto bad = [&] {
+    return absl::InvalidArgumentError(
+        absl::StrCat("option '", name, "': '", value, "' is not ", Range(i)));
+  };
+  return std::visit(
+      [&](auto ptr) -> absl::Status {
+        auto& field = options.*ptr;
+        using T = std::decay_t<decltype(field)>;
+        if constexpr (std::is_same_v<T, bool>) {
+          if (v == "true" || v == "1" || v == "yes" || v == "on") field = true;
+          else if (v == "false" || v == "0" || v == "no" || v == "off") field = false;
+          else return bad();
+        } else if constexpr (std::is_same_v<T, int>) {
+          int x;
+          if (!absl::SimpleAtoi(v, &x) || x < i.min || x > i.max) return bad();
+          field = x;
+        } else if constexpr (std::is_same_v<T, double>) {
+          double x;
+          if (!absl::SimpleAtod(v, &x) || !(x >= i.min && x <= i.max)) return bad();
+          field = x;
+        } else {
+          bool ok = false;
+          for (const auto& c : i.choices) ok |= (c == v);
+          if (!ok) return bad();
+          field = v;
+        }
+        return absl::OkStatus();
+      },
+      e->member);
+}
+
+std::string GetOption(const ImproveOptions& options, absl::string_view name) {
+  const Entry* e = Find(name);
+  return e ? FormatValue(options, e->member) : std::string();
+}
+
+absl::Status ValidateOptions(const ImproveOptions& options) {
+  for (const Entry& e : Entries()) {
+    ImproveOptions copy;
+    absl::Status s = SetOption(copy, e.info.name, FormatValue(options, e.member));
+    if (!s.ok()) return s;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace tetflow

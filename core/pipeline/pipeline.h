@@ -1,0 +1,48 @@
+// The one engine entry point: improve a segmented mesh in place, reporting after every step.
+// The CLI's local `improve`, the server's jobs and the tests all call Improve().
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "core/mesh/segmented_mesh.h"
+#include "core/pipeline/options.h"
+#include "core/quality/stats.h"
+
+namespace tetflow {
+
+// What the callback receives after every step.
+struct StepReport {
+  std::string step;        // "input", "curve_fairing", "curve_regularization", "patch_fairing",
+                           // "patch_regularization", "interior_smoothing", "topology", "final"
+  int iteration = 0;       // outer iteration, 1-based (0 for "input")
+  double elapsed_seconds = 0;  // since Improve() started
+  double step_seconds = 0;     // this step alone
+  QualityStats stats;          // the Foundation's record, after the step
+  std::map<int32_t, double> volume_drift;  // per label: (V - V_input) / V_input
+  double max_volume_drift = 0;             // max |drift| over labels
+  double max_displacement = 0;             // largest vertex move in this step
+  std::map<std::string, int64_t> counters; // e.g. {"flip23", 12}, {"moved", 3400}
+};
+
+using StepCallback = std::function<void(const StepReport&)>;
+// Polled at least once a second while the engine works; returning true stops it with
+// absl::CancelledError, leaving `mesh` valid (no inverted tet) but partly improved.
+using CancelCheck = std::function<bool()>;
+
+struct ImproveResult {
+  QualityStats initial;
+  QualityStats final;
+  int steps = 0;
+  int iterations = 0;
+};
+
+// Same input and options give the same output, bit for bit, whatever options.threads is.
+absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions& options,
+                                      const StepCallback& on_step = nullptr,
+                                      const CancelCheck& cancelled = nullptr);
+
+}  // namespace tetflow

@@ -1,0 +1,205 @@
+#include "core/quality/stats.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include "absl/container/flat_hash_set.h"
+#include "absl/strings/str_format.h"
+#include "core/quality/tet_quality.h"
+
+namespace tetflow {
+namespace {
+
+constexpr int64_t kBlock = 16384;
+constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+// The paper's bins, compared as numpy.histogram does (right edge of the last bin closed).
+constexpr std::array<double, 4> kQEdges = {0.2, 0.4, 0.6, 0.8};
+
+struct Partial {
+  double q_min = std::numeric_limits<double>::infinity();
+  double q_max = -std::numeric_limits<double>::infinity();
+  double q_sum = 0, edge_sum = 0;
+  double d_min = std::numeric_limits<double>::infinity(), d_max = 0;
+  std::array<int64_t, 5> bins{};
+  std::array<int64_t, 4> below{};
+  int64_t above160 = 0, above170 = 0, inverted = 0;
+  std::array<int64_t, 180> hist{};
+};
+
+}  // namespace
+
+QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbors) {
+  QualityStats s;
+  s.vertices = static_cast<int64_t>(mesh.points.size());
+  s.tets = static_cast<int64_t>(mesh.tets.size());
+  s.dihedral_histogram.assign(180, 0);
+  const int64_t nt = s.tets;
+  const int64_t nblocks = (nt + kBlock - 1) / kBlock;
+  std::vector<Partial> parts(nblocks);
+  std::vector<double> vol(nt);
+  const auto& P = mesh.points;
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int64_t b = 0; b < nblocks; ++b) {
+    Partial& p = parts[b];
+    const int64_t end = std::min(nt, (b + 1) * kBlock);
+    for (int64_t t = b * kBlock; t < end; ++t) {
+      const Tet& v = mesh.tets[t];
+      const Vec3 &a = P[v[0]], &bb = P[v[1]], &c = P[v[2]], &d = P[v[3]];
+      const double V = SignedVolume(a, bb, c, d);
+      const double ss = SumSquaredEdges(a, bb, c, d);
+      vol[t] = V;
+      double q = ss > 0 ? kLiuJoeConstant * V / (ss * std::sqrt(ss)) : 0.0;
+      if (std::isnan(q)) q = 0.0;
+      p.q_min = std::min(p.q_min, q);
+      p.q_max = std::max(p.q_max, q);
+      p.q_sum += q;
+      int bin = 0;
+      while (bin < 4 && q >= kQEdges[bin]) ++bin;
+      ++p.bins[bin];
+      if (V <= 0) ++p.inverted;
+      for (const auto& e : kTetEdges) p.edge_sum += (P[v[e[1]]] - P[v[e[0]]]).norm();
+      const auto ang = DihedralAngles(a, bb, c, d);
+      double lo = 180, hi = 0;
+      for (double x : ang) {
+        const double deg = x * kRadToDeg;
+        lo = std::min(lo, deg);
+        hi = std::max(hi, deg);
+        ++p.hist[std::clamp(static_cast<int>(deg), 0, 179)];
+      }
+      p.d_min = std::min(p.d_min, lo);
+      p.d_max = std::max(p.d_max, hi);
+      for (int k = 0; k < 4; ++k)
+        if (lo < kDihedralThresholdsDeg[k]) ++p.below[k];
+      if (hi > 160) ++p.above160;
+      if (hi > 170) ++p.above170;
+    }
+  }
+  if (nt > 0) {
+    s.q_min = std::numeric_limits<double>::infinity();
+    s.q_max = -std::numeric_limits<double>::infinity();
+    s.dihedral_min = std::numeric_limits<double>::infinity();
+    double q_sum = 0, e_sum = 0;
+    for (const Partial& p : parts) {
+      s.q_min = std::min(s.q_min, p.q_min);
+      s.q_max = std::max(s.q_max, p.q_max);
+      q_sum += p.q_sum;
+      e_sum += p.edge_sum;
+      s.dihedral_min = std::min(s.dihedral_min, p.d_min);
+      s.dihedral_max = std::max(s.dihedral_max, p.d_max);
+      for (int k = 0; k < 5; ++k) s.q_bins[k] += p.bins[k];
+      for (int k = 0; k < 4; ++k) s.min_dihedral_below[k] += p.below[k];
+      s.max_dihedral_above_160 += p.above160;
+      s.max_dihedral_above_170 += p.above170;
+      s.inverted += p.inverted;
+      for (int k = 0; k < 180; ++k) s.dihedral_histogram[k] += p.hist[k];
+    }
+    s.q_avg = q_sum / static_cast<double>(nt);
+    s.edge_length_mean = e_sum / (6.0 * static_cast<double>(nt));
+  }
+  for (int64_t t = 0; t < nt; ++t) {
+    LabelStats& l = s.per_label[mesh.labels[t]];
+    ++l.tets;
+    l.volume += vol[t];
+    s.total_volume += vol[t];
+  }
+  s.labels = static_cast<int64_t>(s.per_label.size());
+
+  TetNeighbors built;
+  if (neighbors == nullptr) {
+    auto nb = BuildTetNeighbors(mesh);
+    if (nb.ok()) built = *std::move(nb);
+    neighbors = &built;
+  }
+  if (neighbors->size() == mesh.tets.size()) {
+    absl::flat_hash_set<uint64_t> pairs;
+    for (int64_t t = 0; t < nt; ++t) {
+      for (int f = 0; f < 4; ++f) {
+        const int32_t o = (*neighbors)[t][f];
+        const int32_t la = mesh.labels[t];
+        const int32_t lb = o == kNoTet ? 0 : mesh.labels[o];
+        if (o != kNoTet && (o < t || la == lb)) continue;
+        const Tet& v = mesh.tets[t];
+        const auto& fv = kTetFaces[f];
+        const double area =
+            0.5 * (P[v[fv[1]]] - P[v[fv[0]]]).cross(P[v[fv[2]]] - P[v[fv[0]]]).norm();
+        ++s.interface_triangles;
+        (lb == 0 ? s.exterior_area : s.interface_area) += area;
+        const uint32_t lo = static_cast<uint32_t>(std::min(la, lb));
+        const uint32_t hi = static_cast<uint32_t>(std::max(la, lb));
+        pairs.insert((uint64_t{lo} << 32) | hi);
+      }
+    }
+    s.patches = static_cast<int64_t>(pairs.size());
+    for (uint64_t k : pairs)
+      if ((k >> 32) == 0) ++s.exterior_patches;
+  }
+  return s;
+}
+
+nlohmann::json StatsToJson(const QualityStats& s, bool with_histogram) {
+  nlohmann::json j;
+  j["vertices"] = s.vertices;
+  j["tets"] = s.tets;
+  j["Q_min"] = s.q_min;
+  j["Q_max"] = s.q_max;
+  j["Q_avg"] = s.q_avg;
+  j["Q_bins"] = s.q_bins;
+  j["Q_lt_0.2"] = s.q_bins[0];
+  j["dihedral_min"] = s.dihedral_min;
+  j["dihedral_max"] = s.dihedral_max;
+  for (int k = 0; k < 4; ++k)
+    j[absl::StrFormat("min_dihedral_lt_%d", static_cast<int>(kDihedralThresholdsDeg[k]))] =
+        s.min_dihedral_below[k];
+  j["max_dihedral_gt_160"] = s.max_dihedral_above_160;
+  j["max_dihedral_gt_170"] = s.max_dihedral_above_170;
+  j["inverted"] = s.inverted;
+  j["edge_len_mean"] = s.edge_length_mean;
+  j["labels"] = s.labels;
+  j["patches"] = s.patches;
+  j["exterior_patches"] = s.exterior_patches;
+  j["interface_triangles"] = s.interface_triangles;
+  j["interface_area"] = s.interface_area;
+  j["exterior_area"] = s.exterior_area;
+  j["total_volume"] = s.total_volume;
+  nlohmann::json lv = nlohmann::json::object(), lt = nlohmann::json::object();
+  for (const auto& [label, l] : s.per_label) {
+    lv[std::to_string(label)] = l.volume;
+    lt[std::to_string(label)] = l.tets;
+  }
+  j["label_volumes"] = lv;
+  j["label_tets"] = lt;
+  if (with_histogram) j["dihedral_histogram"] = s.dihedral_histogram;
+  return j;
+}
+
+std::string StatsToText(const QualityStats& s) {
+  std::string out;
+  absl::StrAppendFormat(&out, "vertices %d  tets %d  labels %d\n", s.vertices, s.tets, s.labels);
+  absl::StrAppendFormat(&out, "Q min %.4f  max %.4f  avg %.4f\n", s.q_min, s.q_max, s.q_avg);
+  absl::StrAppendFormat(&out,
+                        "Q bins [0,.2) %d  [.2,.4) %d  [.4,.6) %d  [.6,.8) %d  [.8,1] %d\n",
+                        s.q_bins[0], s.q_bins[1], s.q_bins[2], s.q_bins[3], s.q_bins[4]);
+  absl::StrAppendFormat(&out, "dihedral min %.3f  max %.3f deg\n", s.dihedral_min, s.dihedral_max);
+  absl::StrAppendFormat(&out, "tets with min dihedral <5 %d  <10 %d  <15 %d  <20 %d;  max >160 %d  >170 %d\n",
+                        s.min_dihedral_below[0], s.min_dihedral_below[1], s.min_dihedral_below[2],
+                        s.min_dihedral_below[3], s.max_dihedral_above_160, s.max_dihedral_above_170);
+  absl::StrAppendFormat(&out, "inverted %d  mean edge %.6g  total volume %.10g\n", s.inverted,
+                        s.edge_length_mean, s.total_volume);
+  absl::StrAppendFormat(&out, "interfaces: %d patches (%d exterior), %d triangles, area %.6g (+ exterior %.6g)\n",
+                        s.patches, s.exterior_patches, s.interface_triangles, s.interface_area,
+                        s.exterior_area);
+  out += "label      tets        volume\n";
+  for (const auto& [label, l] : s.per_label)
+    absl::StrAppendFormat(&out, "%5d %9d  %.10g\n", label, l.tets, l.volume);
+  return out;
+}
+
+std::string StatsOneLine(const QualityStats& s) {
+  return absl::StrFormat(
+      "Q min %.4f avg %.4f  Q<0.2 %d  dihedral %.2f..%.2f  <10deg %d  inverted %d", s.q_min,
+      s.q_avg, s.q_bins[0], s.dihedral_min, s.dihedral_max, s.min_dihedral_below[1], s.inverted);
+}
+
+}  // namespace tetflow

@@ -1,0 +1,30 @@
+# One gtest binary per test file, so a module's tests build and run on their own
+# (cmake --build B --target NAME; ctest -R NAME). Data files live in tests/data; the shared
+# corpus is optional (tests that use it skip with a message where it is absent).
+set(TETFLOW_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
+get_filename_component(TETFLOW_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
+
+add_library(tetflow_test_support STATIC support/test_support.cc)
+target_link_libraries(tetflow_test_support PUBLIC tetflow_core GTest::gtest GTest::gmock)
+target_compile_definitions(tetflow_test_support PUBLIC
+  TETFLOW_TEST_DATA="${TETFLOW_TEST_DATA}" TETFLOW_SHARED_DIR="${TETFLOW_SHARED_DIR}")
+target_include_directories(tetflow_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
+function(tetflow_add_tests dir)
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cc)
+  foreach(src ${srcs})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE tetflow_test_support GTest::gtest_main ${ARGN})
+    add_test(NAME ${name} COMMAND ${name})
+    set_tests_properties(${name} PROPERTIES LABELS ${dir} TIMEOUT 600)
+  endforeach()
+endfunction()
+
+tetflow_add_tests(core)
+if(NOT TETFLOW_CORE_ONLY AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server/CMakeLists.txt)
+  add_subdirectory(server)
+endif()
+if(NOT TETFLOW_CORE_ONLY AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/client/CMakeLists.txt)
+  add_subdirectory(client)
+endif()

@@ -1,0 +1,174 @@
+// Exact metric values on hand-made tets, and the statistics record on hand-made meshes.
+#include <cmath>
+#include <numbers>
+
+#include "gtest/gtest.h"
+#include "core/mesh/adjacency.h"
+#include "core/mesh/orientation.h"
+#include "core/mesh/validate.h"
+#include "core/quality/stats.h"
+#include "core/quality/tet_quality.h"
+#include "support/test_support.h"
+
+namespace tetflow {
+namespace {
+
+TEST(TetQuality, RegularTetHasQOneAndDihedralAcosThird) {
+  SegmentedMesh m = testing::RegularTet();
+  EXPECT_NEAR(TetQ(m, 0), 1.0, 1e-14);
+  const Tet& t = m.tets[0];
+  const auto ang = DihedralAngles(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]);
+  for (double a : ang) EXPECT_NEAR(a, std::acos(1.0 / 3.0), 1e-14);
+  EXPECT_NEAR(TetVolume(m, 0), 1.0 / (6.0 * std::sqrt(2.0)), 1e-15);
+}
+
+TEST(TetQuality, RightCornerTet) {
+  // Corner tet of the unit cube: V = 1/6, edges 1,1,1,sqrt2 x3: sum e^2 = 9.
+  const Vec3 a(0, 0, 0), b(1, 0, 0), c(0, 1, 0), d(0, 0, 1);
+  EXPECT_DOUBLE_EQ(SignedVolume(a, b, c, d), 1.0 / 6.0);
+  EXPECT_NEAR(LiuJoeQ(a, b, c, d), 8.0 * std::pow(3.0, 2.5) / 6.0 / 27.0, 1e-15);
+  const auto ang = DihedralAngles(a, b, c, d);
+  // Edges 01, 02, 03 (axes): 90 deg; edges 12, 13, 23: acos(1/sqrt3).
+  for (int e = 0; e < 3; ++e) EXPECT_NEAR(ang[e], std::numbers::pi / 2, 1e-15);
+  for (int e = 3; e < 6; ++e) EXPECT_NEAR(ang[e], std::acos(1.0 / std::sqrt(3.0)), 1e-15);
+  // Inverted: swapping two vertices negates V and Q.
+  EXPECT_LT(LiuJoeQ(a, c, b, d), 0);
+}
+
+TEST(TetQuality, SliverHasSmallQAndExtremeDihedrals) {
+  const double h = 1e-3;
+  const Vec3 a(0, 0, 0), b(1, 1, 0), c(1, 0, h), d(0, 1, h);
+  const double q = std::abs(LiuJoeQ(a, b, c, d));
+  EXPECT_LT(q, 0.01);
+  const auto r = DihedralMinMax(a, b, c, d);
+  EXPECT_LT(r.min, 0.01);
+  EXPECT_GT(r.max, std::numbers::pi - 0.01);
+}
+
+TEST(Orientation, CertainSignAndDegenerate) {
+  const Vec3 a(0, 0, 0), b(1, 0, 0), c(0, 1, 0), d(0, 0, 1);
+  EXPECT_EQ(CertainOrientation(a, b, c, d), 1);
+  EXPECT_EQ(CertainOrientation(a, c, b, d), -1);
+  EXPECT_EQ(CertainOrientation(a, b, c, Vec3(0.3, 0.3, 0)), 0);
+  // Far from the origin, a flat tet stays uncertifiable rather than taking a random sign.
+  const Vec3 o(1e8, 1e8, 1e8);
+  EXPECT_EQ(CertainOrientation(o, o + Vec3(1, 0, 0), o + Vec3(0, 1, 0), o + Vec3(1, 1, 0)), 0);
+}
+
+TEST(Validate, ReorientsNegativeTetsAndCountsThem) {
+  SegmentedMesh m = testing::CubeGrid(2);
+  for (size_t t = 0; t < m.tets.size(); t += 3) std::swap(m.tets[t][0], m.tets[t][1]);
+  ValidateReport r;
+  ASSERT_TRUE(ValidateAndOrient(m, {}, nullptr, &r).ok());
+  EXPECT_EQ(r.reoriented, (m.tets.size() + 2) / 3);
+  for (size_t t = 0; t < m.tets.size(); ++t) EXPECT_GT(TetVolume(m, t), 0);
+}
+
+TEST(Validate, RejectsZeroVolumeUnlessAllowed) {
+  SegmentedMesh m;
+  m.points = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(1, 1, 0)};
+  m.tets = {{0, 1, 2, 3}};
+  m.labels = {1};
+  auto s = ValidateAndOrient(m, {}, [](size_t) { return std::string("line 7"); }, nullptr);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("tet 1 (line 7): zero volume"), std::string::npos) << s.message();
+  ValidateReport r;
+  EXPECT_TRUE(ValidateAndOrient(m, {.allow_degenerate = true}, nullptr, &r).ok());
+  EXPECT_EQ(r.degenerate, 1u);
+}
+
+TEST(Validate, RejectsIndexOutOfRangeNanLabelZeroDuplicateAndTripleFace) {
+  {
+    SegmentedMesh m = testing::RegularTet();
+    m.tets[0][2] = 9;
+    auto s = ValidateAndOrient(m, {}, nullptr, nullptr);
+    EXPECT_NE(s.message().find("vertex index 10 is out of range 1..4"), std::string::npos) << s;
+  }
+  {
+    SegmentedMesh m = testing::RegularTet();
+    m.points[1].y() = std::nan("");
+    auto s = ValidateAndOrient(m, {}, nullptr, nullptr);
+    EXPECT_NE(s.message().find("vertex 2 has a non-finite coordinate"), std::string::npos) << s;
+  }
+  {
+    SegmentedMesh m = testing::RegularTet();
+    m.labels[0] = 0;
+    auto s = ValidateAndOrient(m, {}, nullptr, nullptr);
+    EXPECT_NE(s.message().find("label 0"), std::string::npos) << s;
+  }
+  {
+    SegmentedMesh m = testing::RegularTet();
+    m.tets.push_back({m.tets[0][1], m.tets[0][0], m.tets[0][3], m.tets[0][2]});
+    m.labels.push_back(1);
+    auto s = ValidateAndOrient(m, {}, nullptr, nullptr);
+    EXPECT_NE(s.message().find("duplicate tet"), std::string::npos) << s;
+  }
+  {
+    // Three tets on face (0 1 2): apexes above, below, and above again.
+    SegmentedMesh m;
+    m.points = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0.2, 0.2, 1), Vec3(0.2, 0.2, -1),
+                Vec3(0.3, 0.1, 2)};
+    m.tets = {{0, 1, 2, 3}, {0, 2, 1, 4}, {0, 1, 2, 5}};
+    m.labels = {1, 1, 2};
+    auto s = ValidateAndOrient(m, {}, nullptr, nullptr);
+    EXPECT_NE(s.message().find("face (1 2 3) is shared by 3 tets"), std::string::npos) << s;
+  }
+}
+
+TEST(Adjacency, NeighborsOfACubeGridAreSymmetric) {
+  SegmentedMesh m = testing::CubeGrid(3);
+  auto nb = BuildTetNeighbors(m);
+  ASSERT_TRUE(nb.ok());
+  int64_t boundary = 0;
+  for (size_t t = 0; t < m.tets.size(); ++t)
+    for (int f = 0; f < 4; ++f) {
+      const int32_t o = (*nb)[t][f];
+      if (o == kNoTet) {
+        ++boundary;
+        continue;
+      }
+      bool back = false;
+      for (int g = 0; g < 4; ++g) back |= (*nb)[o][g] == static_cast<int32_t>(t);
+      EXPECT_TRUE(back);
+    }
+  EXPECT_EQ(boundary, 6 * 3 * 3 * 2);  // 6 faces of the cube, 9 squares each, 2 triangles
+  VertexTets vt = BuildVertexTets(m);
+  // The main diagonal of every unit cube is shared by all 6 of its tets.
+  EXPECT_EQ(TetsAroundEdge(m, vt, 0, 1 + 4 + 16).size(), 6u);
+}
+
+TEST(Stats, CubeGridRecord) {
+  // Two labels split at x = 1 on a 2x2x2 grid of Kuhn cubes.
+  SegmentedMesh m = testing::CubeGrid(2, [](int i, int, int) { return i == 0 ? 1 : 2; });
+  QualityStats s = ComputeStats(m);
+  EXPECT_EQ(s.tets, 48);
+  EXPECT_EQ(s.vertices, 27);
+  // Every Kuhn tet is congruent: V = 1/6, edges 1,1,1,sqrt2,sqrt2,sqrt3: sum e^2 = 10.
+  const double q = 8.0 * std::pow(3.0, 2.5) / 6.0 / std::pow(10.0, 1.5);
+  EXPECT_NEAR(s.q_min, q, 1e-15);
+  EXPECT_NEAR(s.q_max, q, 1e-15);
+  EXPECT_NEAR(s.q_avg, q, 1e-15);
+  EXPECT_EQ(s.q_bins[3], 48);  // q = 0.6572...
+  EXPECT_NEAR(s.dihedral_min, 45.0, 1e-12);
+  EXPECT_NEAR(s.dihedral_max, 90.0, 1e-12);
+  EXPECT_EQ(s.min_dihedral_below[3], 0);
+  EXPECT_EQ(s.inverted, 0);
+  ASSERT_EQ(s.per_label.size(), 2u);
+  EXPECT_NEAR(s.per_label.at(1).volume, 4.0, 1e-14);
+  EXPECT_NEAR(s.per_label.at(2).volume, 4.0, 1e-14);
+  EXPECT_EQ(s.per_label.at(1).tets, 24);
+  EXPECT_EQ(s.patches, 3);           // (0,1) (0,2) (1,2)
+  EXPECT_EQ(s.exterior_patches, 2);
+  EXPECT_EQ(s.interface_triangles, 6 * 8 + 8);  // 48 exterior + 8 on the plane x = 1
+  EXPECT_NEAR(s.interface_area, 4.0, 1e-14);
+  EXPECT_NEAR(s.exterior_area, 24.0, 1e-13);
+  int64_t hist = 0;
+  for (int64_t c : s.dihedral_histogram) hist += c;
+  EXPECT_EQ(hist, 6 * 48);
+  const auto j = StatsToJson(s);
+  EXPECT_EQ(j["Q_bins"][3], 48);
+  EXPECT_EQ(j["label_tets"]["2"], 24);
+}
+
+}  // namespace
+}  // namespace tetflow
