@@ -1,0 +1,39 @@
+// Topological improvement (paper §3.6): flips 2-3, 3-2, 4-4, 2-2 and edge removal, on interior
+// edges and on interfaces (Fig. 6), driven by Algorithm 1. The vertex count never changes.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "core/interfaces/interface_structure.h"
+#include "core/mesh/segmented_mesh.h"
+
+namespace tetflow {
+
+struct TopologyOptions {
+  double quality_threshold = 0.4;  // epsilon of Algorithm 1 (Liu-Joe Q)
+  int passes = 4;                  // sweeps of Algorithm 1
+  double coplanar_angle_deg = 3.0; // interface triangles replaced only when this close to flat
+  bool edge_removal = true;
+  bool interface_flips = true;
+  int threads = 0;                 // 0 = all; the result does not depend on it
+};
+
+struct TopologyReport {
+  std::map<std::string, int64_t> counters;  // operations done, e.g. "flip23", "edge_removal"
+};
+
+// Improves `mesh` in place: tets are replaced, labels kept per region, vertex positions and
+// count untouched, no tet inverted, no curve or corner edge flipped, interface triangles replaced
+// only by coplanar ones of the same patch. `iface` is the structure of `mesh` on entry (its
+// triangle lists go stale on return; vertex classes and curves stay valid).
+// `cancelled` is polled at least once a second.
+absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
+                                               const InterfaceStructure& iface,
+                                               const TopologyOptions& options,
+                                               const std::function<bool()>& cancelled = nullptr);
+
+}  // namespace tetflow
