@@ -1,0 +1,24 @@
+// Segmented meshes made in code: the example the README's first command improves, and the
+// staircase inputs of the tests (a labeled voxel image split into tets, as meshes made
+// straight from segmented images are).
+#pragma once
+
+#include <cstdint>
+
+#include "core/mesh/segmented_mesh.h"
+
+namespace tetflow {
+
+struct PhantomOptions {
+  int n = 16;             // voxels per side of the unit cube
+  double jitter = 0.0;    // random move of every vertex not on the cube's faces, in voxel sizes
+                          // (kept below the value that would invert a tet)
+  uint64_t seed = 1;
+};
+
+// A unit cube of label 1 holding a ball of label 2 (centre 0.5, radius 0.3) and a box of label 3
+// touching the face x = 1 and the ball ([0.7,1] x [0.15,0.45] x [0.2,0.8]), voxelized on an n^3 grid, each
+// voxel split into 6 Kuhn tets. The interfaces are staircases; jitter adds bumps and slivers.
+SegmentedMesh MakeVoxelPhantom(const PhantomOptions& options);
+
+}  // namespace tetflow
