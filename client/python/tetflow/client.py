@@ -1,0 +1,393 @@
+"""The synchronous client: ``Client(address, token=None, tls=None)``.
+
+Chunking, retries with backoff on UNAVAILABLE and watch resumption by sequence number happen
+here; callers see meshes, jobs and events.
+"""
+from __future__ import annotations
+
+import os
+import pathlib
+import random
+import time
+import uuid
+from typing import Iterator, List, Optional, Sequence
+
+import grpc
+import numpy as np
+
+from . import _stubs, convert, errors, meshdata
+from .convert import Event, JobInfo, TERMINAL
+
+CHUNK_BYTES = 1 << 20  # per SubmitJob / FetchResult message
+RETRY_CODES = (grpc.StatusCode.UNAVAILABLE,)
+
+
+def channel_credentials(tls):
+    """``tls``: None/False = plaintext; True = system roots; a path or PEM bytes = that CA."""
+    if tls is None or tls is False:
+        return None
+    if tls is True:
+        return grpc.ssl_channel_credentials()
+    if isinstance(tls, (bytes, bytearray)):
+        return grpc.ssl_channel_credentials(root_certificates=bytes(tls))
+    return grpc.ssl_channel_credentials(root_certificates=pathlib.Path(tls).read_bytes())
+
+
+def read_token_file(path) -> str:
+    return pathlib.Path(path).read_text().strip()
+
+
+class Backoff:
+    """Exponential backoff with jitter, bounded by a total time budget."""
+
+    def __init__(self, budget: float, initial: float = 0.1, maximum: float = 2.0):
+        self.deadline = time.monotonic() + budget
+        self.initial, self.maximum, self.delay = initial, maximum, initial
+
+    def reset(self):
+        self.delay = self.initial
+
+    def next_delay(self) -> Optional[float]:
+        """Seconds to sleep before the next try, or None when the budget is spent."""
+        left = self.deadline - time.monotonic()
+        if left <= 0:
+            return None
+        d = min(self.delay * (0.8 + 0.4 * random.random()), left)
+        self.delay = min(self.delay * 2, self.maximum)
+        return d
+
+
+def arrays_chunks(pb2, m: meshdata.MeshArrays, chunk_bytes: int = CHUNK_BYTES):
+    """MeshChunk messages of about ``chunk_bytes`` each; arrays are split anywhere."""
+    coords = m.points.reshape(-1)
+    tv = m.tets.reshape(-1)
+    tl = m.labels.reshape(-1)
+    per = max(1, chunk_bytes // 8)
+    for i in range(0, len(coords), per):
+        yield pb2.MeshChunk(coordinates=coords[i:i + per].tolist())
+    per = max(1, chunk_bytes // 4)
+    for i in range(0, len(tv), per):
+        yield pb2.MeshChunk(tet_vertices=tv[i:i + per].tolist())
+    for i in range(0, len(tl), per):
+        yield pb2.MeshChunk(tet_labels=tl[i:i + per].tolist())
+
+
+def file_chunks(pb2, path: str, chunk_bytes: int = CHUNK_BYTES):
+    with open(path, "rb") as f:
+        while True:
+            b = f.read(chunk_bytes)
+            if not b:
+                return
+            yield pb2.MeshChunk(file_data=b)
+
+
+class Client:
+    """A connection to a tetflow server.
+
+    ``token``: the bearer token (sent as ``authorization: Bearer TOKEN``); ``tls``: see
+    :func:`channel_credentials`; ``timeout``: deadline in seconds of each unary call;
+    ``retry_seconds``: how long UNAVAILABLE is retried (with backoff) before giving up.
+    """
+
+    def __init__(self, address: str, token: Optional[str] = None, tls=None,
+                 timeout: float = 60.0, retry_seconds: float = 30.0, channel=None):
+        self.pb2, self.pb2_grpc = _stubs.load()
+        self.address = address
+        self.timeout = timeout
+        self.retry_seconds = retry_seconds
+        self._metadata = (("authorization", "Bearer " + token),) if token else ()
+        opts = [("grpc.max_receive_message_length", 16 << 20)]
+        if channel is not None:
+            self._channel = channel
+        else:
+            creds = channel_credentials(tls)
+            self._channel = (grpc.secure_channel(address, creds, options=opts) if creds
+                             else grpc.insecure_channel(address, options=opts))
+        self.stub = self.pb2_grpc.TetflowStub(self._channel)
+
+    def close(self):
+        self._channel.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # -- plumbing
+    def _call(self, method, request, timeout=None):
+        """A unary call, retried on UNAVAILABLE; errors become TetflowError subclasses."""
+        backoff = Backoff(self.retry_seconds)
+        while True:
+            try:
+                return method(request, timeout=timeout or self.timeout, metadata=self._metadata)
+            except grpc.RpcError as e:
+                if e.code() in RETRY_CODES:
+                    d = backoff.next_delay()
+                    if d is not None:
+                        time.sleep(d)
+                        continue
+                raise errors.from_rpc_error(e) from None
+
+    # -- server
+    def server_info(self):
+        return self._call(self.stub.GetServerInfo, self.pb2.GetServerInfoRequest())
+
+    def options(self) -> List[dict]:
+        """Every engine option: dicts with name, type, default, min, max, choices, doc."""
+        r = self._call(self.stub.DescribeOptions, self.pb2.DescribeOptionsRequest())
+        types = {0: "unspecified", 1: "bool", 2: "int", 3: "double", 4: "choice"}
+        return [dict(name=o.name, type=types.get(o.type, str(o.type)), default=o.default_value,
+                     min=o.min, max=o.max, choices=list(o.choices), doc=o.doc) for o in r.options]
+
+    # -- jobs
+    def _submit_requests(self, header, kind, value):
+        yield self.pb2.SubmitJobRequest(header=header)
+        chunks = (file_chunks(self.pb2, value) if kind == "path"
+                  else arrays_chunks(self.pb2, value))
+        for c in chunks:
+            yield self.pb2.SubmitJobRequest(chunk=c)
+
+    def submit(self, mesh, *, name: str = "", format: Optional[str] = None,
+               request_id: Optional[str] = None, options: Optional[dict] = None,
+               **engine_options) -> "Job":
+        """Submits ``mesh`` (a path, a meshio.Mesh, (points, tets, labels) or MeshArrays).
+
+        Engine options are keyword arguments by their names (``outer_iterations=1``) or a dict
+        in ``options``; the server validates them. Retried on UNAVAILABLE with one request id,
+        so a retry never makes a second job.
+        """
+        kind, value = meshdata.coerce(mesh)
+        opts = {k: convert.option_text(v) for k, v in dict(options or {}, **engine_options).items()}
+        header = self.pb2.SubmitHeader(request_id=request_id or uuid.uuid4().hex, options=opts,
+                                       name=name)
+        if kind == "path":
+            header.encoding = self.pb2.MESH_ENCODING_FILE
+            header.file_name = os.path.basename(value)
+            header.format = format or ""
+            header.expected_bytes = os.path.getsize(value)
+            if not name:
+                header.name = os.path.basename(value)
+        else:
+            header.encoding = self.pb2.MESH_ENCODING_ARRAYS
+            header.expected_bytes = value.points.size * 8 + value.tets.size * 4 + value.labels.size * 4
+        backoff = Backoff(self.retry_seconds)
+        while True:
+            try:
+                job = self.stub.SubmitJob(self._submit_requests(header, kind, value),
+                                          timeout=None, metadata=self._metadata)
+                return Job(self, job.job_id, JobInfo.from_proto(job))
+            except grpc.RpcError as e:
+                if e.code() in RETRY_CODES:
+                    d = backoff.next_delay()
+                    if d is not None:
+                        time.sleep(d)
+                        continue
+                raise errors.from_rpc_error(e) from None
+
+    def job(self, job_id: str) -> "Job":
+        return Job(self, job_id)
+
+    def get(self, job_id: str) -> JobInfo:
+        return JobInfo.from_proto(self._call(self.stub.GetJob, self.pb2.GetJobRequest(job_id=job_id)))
+
+    def jobs(self, states: Optional[Sequence[str]] = None) -> List["Job"]:
+        """This tenant's jobs (oldest first), all pages; ``states`` e.g. ["RUNNING", "QUEUED"]."""
+        out, token = [], ""
+        nums = [convert.STATE_NUMBERS[s.upper()] for s in (states or [])]
+        while True:
+            r = self._call(self.stub.ListJobs, self.pb2.ListJobsRequest(
+                page_size=1000, page_token=token, states=nums))
+            out.extend(Job(self, j.job_id, JobInfo.from_proto(j)) for j in r.jobs)
+            token = r.next_page_token
+            if not token:
+                return out
+
+    def cancel(self, job_id: str) -> JobInfo:
+        return JobInfo.from_proto(self._call(self.stub.CancelJob,
+                                             self.pb2.CancelJobRequest(job_id=job_id)))
+
+    def delete(self, job_id: str) -> None:
+        self._call(self.stub.DeleteJob, self.pb2.DeleteJobRequest(job_id=job_id))
+
+    def events(self, job_id: str, after_sequence: int = 0) -> Iterator[Event]:
+        """Every event of the job with sequence > after_sequence, then live ones, until the job
+        is terminal. Reconnects (from the last sequence seen) when the server goes away."""
+        last = after_sequence
+        backoff = Backoff(self.retry_seconds)
+        while True:
+            try:
+                stream = self.stub.WatchJob(self.pb2.WatchJobRequest(job_id=job_id,
+                                                                     after_sequence=last),
+                                            metadata=self._metadata)
+                for e in stream:
+                    if e.sequence <= last:
+                        continue  # never hand out an event twice
+                    last = e.sequence
+                    backoff.reset()
+                    backoff.deadline = time.monotonic() + self.retry_seconds
+                    ev = Event.from_proto(e)
+                    yield ev
+                    if ev.terminal:
+                        return
+                # The stream ended without a terminal event (server shutting down): resume.
+                if self.get(job_id).done and self.get(job_id).last_sequence <= last:
+                    return
+            except grpc.RpcError as e:
+                if e.code() not in RETRY_CODES:
+                    raise errors.from_rpc_error(e) from None
+            d = backoff.next_delay()
+            if d is None:
+                raise errors.Unavailable("lost the watch of job %s and could not resume within "
+                                         "%.0f s" % (job_id, self.retry_seconds),
+                                         grpc.StatusCode.UNAVAILABLE)
+            time.sleep(d)
+
+    def fetch(self, job_id: str, *, encoding: str = "arrays", format: str = "", binary=False,
+              gzip=False):
+        """(ResultHeader, payload): payload is MeshArrays or the file's bytes."""
+        req = self.pb2.FetchResultRequest(
+            job_id=job_id, encoding=(self.pb2.MESH_ENCODING_FILE if encoding == "file"
+                                     else self.pb2.MESH_ENCODING_ARRAYS),
+            format=format, binary=binary, gzip=gzip)
+        backoff = Backoff(self.retry_seconds)
+        while True:
+            header, coords, tv, tl, data = None, [], [], [], []
+            try:
+                for r in self.stub.FetchResult(req, metadata=self._metadata):
+                    if r.WhichOneof("part") == "header":
+                        header = r.header
+                    else:
+                        c = r.chunk
+                        if c.coordinates:
+                            coords.append(np.asarray(c.coordinates, dtype=np.float64))
+                        if c.tet_vertices:
+                            tv.append(np.asarray(c.tet_vertices, dtype=np.int32))
+                        if c.tet_labels:
+                            tl.append(np.asarray(c.tet_labels, dtype=np.int32))
+                        if c.file_data:
+                            data.append(c.file_data)
+                break
+            except grpc.RpcError as e:
+                if e.code() in RETRY_CODES:
+                    d = backoff.next_delay()
+                    if d is not None:
+                        time.sleep(d)
+                        continue
+                raise errors.from_rpc_error(e) from None
+        if encoding == "file":
+            return header, b"".join(data)
+        cat = lambda parts, dt: np.concatenate(parts) if parts else np.zeros(0, dt)
+        return header, meshdata.MeshArrays(cat(coords, np.float64).reshape(-1, 3),
+                                           cat(tv, np.int32).reshape(-1, 4), cat(tl, np.int32))
+
+
+def _format_for_path(path: str) -> str:
+    p = path[:-3] if path.endswith(".gz") else path
+    return pathlib.Path(p).suffix.lstrip(".").lower() or "mesh"
+
+
+class Job:
+    """A handle on one job of a Client."""
+
+    def __init__(self, client: Client, job_id: str, info: Optional[JobInfo] = None):
+        self.client = client
+        self.job_id = job_id
+        self._info = info
+
+    def __repr__(self):
+        return "Job(%r, state=%s)" % (self.job_id, self._info.state if self._info else "?")
+
+    def info(self) -> JobInfo:
+        """The job as the server has it now."""
+        self._info = self.client.get(self.job_id)
+        return self._info
+
+    @property
+    def state(self) -> str:
+        return self.info().state
+
+    def events(self, after_sequence: int = 0) -> Iterator[Event]:
+        return self.client.events(self.job_id, after_sequence)
+
+    def wait(self, progress: bool = False, check: bool = True, on_event=None) -> JobInfo:
+        """Watches until the job is terminal. ``progress``: a tqdm bar (one tick per step).
+        With ``check``, a failed or cancelled job raises JobFailed / JobCancelled carrying the
+        server's reason."""
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            iters = int(self.info().options.get("outer_iterations", 0) or 0) or None
+            # input + 6 steps per outer iteration + final (the engine's schedule, as reported)
+            bar = tqdm(total=(2 + 6 * iters) if iters else None, unit="step",
+                       desc=self.job_id[:12], leave=True)
+        try:
+            for ev in self.events():
+                if on_event:
+                    on_event(ev)
+                if bar is not None:
+                    if ev.kind == "step":
+                        s = ev.stats or {}
+                        if bar.total is not None and bar.n >= bar.total:
+                            bar.total = bar.n + 1
+                        bar.update(1)
+                        bar.set_postfix_str("%s Qmin %.3f dih %.1f..%.1f" % (
+                            ev.step, s.get("Q_min", 0), s.get("dihedral_min", 0),
+                            s.get("dihedral_max", 0)))
+                    else:
+                        bar.set_description("%s %s" % (self.job_id[:12], ev.state))
+        finally:
+            if bar is not None:
+                bar.close()
+        info = self.info()
+        if check:
+            raise_for_state(info)
+        return info
+
+    def result(self, path=None, *, meshio: bool = False, format: Optional[str] = None,
+               binary: bool = False, gzip: Optional[bool] = None):
+        """The result mesh: written to ``path`` (format from its extension, or ``format``) and
+        the path returned; else MeshArrays (points, tets, labels), or a meshio.Mesh."""
+        if path is not None:
+            path = str(path)
+            fmt = format or _format_for_path(path)
+            gz = path.endswith(".gz") if gzip is None else gzip
+            _, data = self.client.fetch(self.job_id, encoding="file", format=fmt, binary=binary,
+                                        gzip=gz)
+            tmp = path + ".part"
+            with open(tmp, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)
+            return path
+        _, arrays = self.client.fetch(self.job_id)
+        return arrays.to_meshio() if meshio else arrays
+
+    def cancel(self) -> JobInfo:
+        self._info = self.client.cancel(self.job_id)
+        return self._info
+
+    def delete(self) -> None:
+        self.client.delete(self.job_id)
+
+    def step_records(self) -> List[dict]:
+        return [e.step_record() for e in self.events() if e.kind == "step"]
+
+    def report(self, out_dir, input_mesh=None, fine: bool = True):
+        """PNG plots of this finished job (see tetflow.report). With ``input_mesh`` and
+        ``fine``, the histograms are per-tet from the input and the fetched result."""
+        from . import report
+        records = self.step_records()
+        after = self.result() if (input_mesh is not None and fine) else None
+        return report.report_from_events(records, out_dir, before_mesh=input_mesh if fine else None,
+                                         after_mesh=after,
+                                         volume_drift=records[-1].get("volume_drift") if records else None)
+
+
+def raise_for_state(info: JobInfo):
+    if info.state == "FAILED":
+        raise errors.JobFailed("job %s failed: %s" % (info.job_id, info.error or "no reason given"),
+                               job=info, code=errors.code_from_number(info.error_code))
+    if info.state == "CANCELLED":
+        raise errors.JobCancelled("job %s was cancelled%s" % (
+            info.job_id, (": " + info.error) if info.error else ""), job=info,
+            code=errors.code_from_number(info.error_code))
