@@ -14,19 +14,24 @@ ENV DEBIAN_FRONTEND=noninteractive
 # hadolint ignore=DL3008
 RUN apt-get update \
  && apt-get install -y --no-install-recommends \
-      cmake g++ ninja-build pkg-config \
+      cmake g++ ninja-build pkg-config time \
       libgrpc++-dev libgrpc-dev protobuf-compiler protobuf-compiler-grpc libprotobuf-dev \
       libeigen3-dev libabsl-dev libgtest-dev libgmock-dev \
       libsqlite3-dev zlib1g-dev nlohmann-json3-dev \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
-# Only what the C++ build reads (tests run in CI outside the image: TETFLOW_TESTS=OFF).
+# Only what the C++ build reads (tests run in CI outside the image: TETFLOW_TESTS=OFF). The engine
+# (core/) is built in a layer of its own, so a change to the server or the clients alone reuses it.
 COPY CMakeLists.txt ./
+COPY client/cpp/CMakeLists.txt ./client/cpp/
 COPY core ./core
+RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DTETFLOW_TESTS=OFF \
+      -DTETFLOW_CORE_ONLY=ON \
+ && cmake --build /build -j"$(nproc)"
 COPY proto ./proto
 COPY server ./server
 COPY client/cpp ./client/cpp
-RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DTETFLOW_TESTS=OFF \
+RUN cmake -S . -B /build -DTETFLOW_CORE_ONLY=OFF \
  && cmake --build /build -j"$(nproc)" \
  && cmake --install /build --prefix /opt/tetflow --strip \
  && test -x /opt/tetflow/bin/tetflow-server \
