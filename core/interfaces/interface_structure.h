@@ -61,4 +61,16 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& 
                                                            const TetNeighbors& neighbors,
                                                            double feature_angle_deg);
 
+// Surface-only meshes (mesh.is_surface_only()): the interface is the file's triangles, with
+// ref = 1000*lo + hi giving the label pair (a ref below 1000 is the pair (0, ref)).
+absl::StatusOr<InterfaceStructure> BuildSurfaceInterfaceStructure(const SegmentedMesh& mesh,
+                                                                  double feature_angle_deg);
+
+// The common part: patches, curves and classes from given interface triangles and label pairs.
+// `mesh`/`vt` (optional) let the vertex test reject vertices touching tets of other labels.
+absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
+    size_t num_points, const std::vector<Vec3>& points, std::vector<Tri> triangles,
+    std::vector<std::array<int32_t, 2>> pairs, std::vector<int32_t> triangle_tet,
+    const SegmentedMesh* mesh, const VertexTets* vt, double feature_angle_deg);
+
 }  // namespace tetflow

@@ -40,7 +40,10 @@ struct ImproveOptions {
   bool local_h = true;                   // Remark 2: local target length h_i
   bool interior_smoothing = true;        // eq. (17)
   int interior_iterations = 4;
-  std::string interior_objective = "worst";  // "paper" (eq. 17 energy) | "worst" (max-min Q)
+  std::string interior_objective = "worst";  // "paper" (eq. 17 energy) | "worst" (max-min Q) | "paper+worst"
+  bool interior_move_interface = true;   // the quality step also slides surface/curve vertices
+  double interior_target_quality = 0.6;  // vertices whose worst incident Q is above are skipped
+  double quality_floor = 0.3;            // fairing/regularization never push a vertex's worst Q below min(this, its current worst)
 
   // --- topological steps (paper §3.6)
   bool topology = true;

@@ -6,6 +6,7 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "core/mesh/segmented_mesh.h"
@@ -26,7 +27,22 @@ struct StepReport {
   double max_volume_drift = 0;             // max |drift| over labels
   double max_displacement = 0;             // largest vertex move in this step
   std::map<std::string, int64_t> counters; // e.g. {"flip23", 12}, {"moved", 3400}
+  // Largest distance of an interface (surface or curve) vertex from the input interface (its
+  // original patch / curve), in input mean edge lengths. One-sided, vertex-based; meshq's
+  // Hausdorff figure is the two-sided, triangle-sampled one.
+  double max_interface_distance = 0;
+  // Surface-only meshes (and, for tet meshes, the interface triangles): triangle quality
+  // 4 sqrt(3) A / sum e^2 and planar angles in degrees, histogram of 180 one-degree bins.
+  double triangle_q_min = 0, triangle_q_avg = 0;
+  double triangle_angle_min = 0, triangle_angle_max = 0;
+  std::vector<int64_t> triangle_angle_histogram;
+  bool surface_only = false;
 };
+
+// JSON of a report (stats via StatsToJson, without the dihedral histogram unless asked).
+nlohmann::json StepReportToJson(const StepReport& r, bool with_histograms = false);
+// One human line.
+std::string StepReportOneLine(const StepReport& r);
 
 using StepCallback = std::function<void(const StepReport&)>;
 // Polled at least once a second while the engine works; returning true stops it with

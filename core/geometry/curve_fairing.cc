@@ -1,0 +1,77 @@
+// §3.1: curve fairing by the averaged curvature flow.
+#include <cmath>
+
+#include "core/geometry/steps.h"
+
+namespace tetflow {
+
+double MaxDisplacement(const std::vector<Vec3>& before, const std::vector<Vec3>& after) {
+  double m = 0;
+  for (size_t i = 0; i < before.size(); ++i) m = std::max(m, (after[i] - before[i]).squaredNorm());
+  return std::sqrt(m);
+}
+
+StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step) {
+  StepOutcome out;
+  auto& pts = ctx.mesh->points;
+  const std::vector<Vec3> start = pts;
+  std::vector<Vec3> disp(pts.size(), Vec3::Zero());
+  std::vector<char> has(pts.size(), 0);
+  std::vector<double> moved(pts.size(), 0);
+  int64_t moved_count = 0, rejected = 0;
+  for (int it = 0; it < iterations; ++it) {
+    for (size_t c = 0; c < ctx.original.num_curves(); ++c) {
+      const auto& cv = ctx.original.curve_vertices(int32_t(c));
+      const bool closed = ctx.original.curve_closed(int32_t(c));
+      const int n = int(cv.size());
+      if (n < 3) continue;
+      auto X = [&](int i) -> const Vec3& { return pts[cv[closed ? (i + n) % n : i]]; };
+      const int first = closed ? 0 : 1, last = closed ? n - 1 : n - 2;
+      // eqs. (3)-(4): h_i = (t_{i+1} - t_i) / s_i and the s-weighted mean h.
+      std::vector<Vec3> hv(n, Vec3::Zero());
+      std::vector<double> s(n, 0);
+      double num = 0, den = 0, mean_s = 0;
+      for (int i = first; i <= last; ++i) {
+        const Vec3 e0 = X(i) - X(i - 1), e1 = X(i + 1) - X(i);
+        const double l0 = e0.norm(), l1 = e1.norm();
+        if (!(l0 > 0 && l1 > 0)) continue;
+        s[i] = 0.5 * (l0 + l1);
+        hv[i] = (e1 / l1 - e0 / l0) / s[i];
+        num += s[i] * hv[i].norm();
+        den += s[i];
+        mean_s += s[i];
+      }
+      if (!(den > 0)) continue;
+      const double hbar = num / den;
+      mean_s /= double(last - first + 1);
+      const double tau = step * mean_s * mean_s;
+      // eq. (5): explicit Euler step x_i += tau (|h_i| - h) n_i, end points fixed.
+      for (int i = first; i <= last; ++i) {
+        const int32_t v = cv[closed ? (i + n) % n : i];
+        if (ctx.iface.vertex_class[v] != VertexClass::kCurve) continue;
+        const double hn = hv[i].norm();
+        if (!(hn > 0)) continue;
+        disp[v] = tau * (hn - hbar) * (hv[i] / hn);
+        has[v] = 1;
+      }
+    }
+    std::vector<char> ok(pts.size(), 0);
+    if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },
+                         [&](int32_t v) {
+                           moved[v] = TryMove(ctx, v, disp[v], Constraint::kBound, Acceptance::kFloor);
+                           ok[v] = moved[v] > 0;
+                         })) {
+      out.cancelled = true;
+      break;
+    }
+    for (size_t v = 0; v < pts.size(); ++v)
+      if (has[v]) ok[v] ? ++moved_count : ++rejected;
+    std::fill(has.begin(), has.end(), 0);
+  }
+  out.counters["curve_moves"] = moved_count;
+  out.counters["curve_moves_rejected"] = rejected;
+  out.max_displacement = MaxDisplacement(start, pts);
+  return out;
+}
+
+}  // namespace tetflow

@@ -1,0 +1,130 @@
+#include "core/geometry/original_interface.h"
+
+#include <algorithm>
+#include <limits>
+
+namespace tetflow {
+
+Vec3 ClosestPointOnTriangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + ab * (d1 / (d1 - d3));
+  const Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + ac * (d2 / (d2 - d6));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
+    return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+  const double denom = va + vb + vc;
+  if (!(std::abs(denom) > 0)) return a;
+  const double v = vb / denom, w = vc / denom;
+  return a + ab * v + ac * w;
+}
+
+Vec3 ClosestPointOnSegment(const Vec3& p, const Vec3& a, const Vec3& b) {
+  const Vec3 ab = b - a;
+  const double l2 = ab.squaredNorm();
+  if (!(l2 > 0)) return a;
+  const double t = std::clamp((p - a).dot(ab) / l2, 0.0, 1.0);
+  return a + ab * t;
+}
+
+OriginalInterface::OriginalInterface(const std::vector<Vec3>& points, const InterfaceStructure& iface)
+    : points_(points), triangles_(iface.triangles), triangle_patch_(iface.triangle_patch),
+      curves_(iface.curves), vertex_curve_(iface.vertex_curve) {
+  const size_t n = points.size();
+  vtri_offsets_.assign(n + 1, 0);
+  for (const Tri& t : triangles_)
+    for (int32_t v : t) ++vtri_offsets_[v + 1];
+  for (size_t v = 0; v < n; ++v) vtri_offsets_[v + 1] += vtri_offsets_[v];
+  vtri_.resize(vtri_offsets_[n]);
+  std::vector<int64_t> fill(vtri_offsets_.begin(), vtri_offsets_.end() - 1);
+  for (int32_t t = 0; t < int32_t(triangles_.size()); ++t)
+    for (int32_t v : triangles_[t]) vtri_[fill[v]++] = t;
+  vertex_curve_pos_.assign(n, -1);
+  for (const auto& c : curves_)
+    for (size_t k = 0; k < c.vertices.size(); ++k)
+      if (vertex_curve_pos_[c.vertices[k]] < 0) vertex_curve_pos_[c.vertices[k]] = int32_t(k);
+}
+
+int32_t OriginalInterface::PatchHint(int32_t v) const {
+  return vtri_offsets_[v] < vtri_offsets_[v + 1] ? vtri_[vtri_offsets_[v]] : -1;
+}
+
+int32_t OriginalInterface::CurveHint(int32_t v) const {
+  const int32_t c = vertex_curve_[v];
+  if (c < 0) return -1;
+  const int32_t pos = vertex_curve_pos_[v];
+  // Segment k joins vertices k and k+1 (for closed curves, the last joins back to 0).
+  return std::max(0, pos - 1);
+}
+
+Vec3 OriginalInterface::ClosestOnPatch(int32_t patch, const Vec3& p, int32_t* hint) const {
+  int32_t best = *hint;
+  if (best < 0) return p;
+  const Tri& t0 = triangles_[best];
+  Vec3 best_point = ClosestPointOnTriangle(p, points_[t0[0]], points_[t0[1]], points_[t0[2]]);
+  double best_d = (best_point - p).squaredNorm();
+  for (int round = 0; round < 16; ++round) {
+    const int32_t start = best;
+    for (int32_t corner : triangles_[start])
+      for (int64_t k = vtri_offsets_[corner]; k < vtri_offsets_[corner + 1]; ++k) {
+        const int32_t t = vtri_[k];
+        if (t == start || triangle_patch_[t] != patch) continue;
+        const Tri& tr = triangles_[t];
+        const Vec3 q = ClosestPointOnTriangle(p, points_[tr[0]], points_[tr[1]], points_[tr[2]]);
+        const double d = (q - p).squaredNorm();
+        if (d < best_d || (d == best_d && t < best)) best_d = d, best = t, best_point = q;
+      }
+    if (best == start) break;
+  }
+  *hint = best;
+  return best_point;
+}
+
+Vec3 OriginalInterface::SegmentDirection(int32_t curve, int32_t seg) const {
+  const auto& c = curves_[curve];
+  const int32_t nv = int32_t(c.vertices.size());
+  if (nv < 2 || seg < 0) return Vec3::Zero();
+  const Vec3 d = points_[c.vertices[(seg + 1) % nv]] - points_[c.vertices[seg % nv]];
+  const double l = d.norm();
+  return l > 0 ? Vec3(d / l) : Vec3::Zero();
+}
+
+Vec3 OriginalInterface::ClosestOnCurve(int32_t curve, const Vec3& p, int32_t* hint) const {
+  const auto& c = curves_[curve];
+  const int32_t nv = int32_t(c.vertices.size());
+  const int32_t nseg = c.closed ? nv : nv - 1;
+  if (nseg <= 0) return p;
+  auto seg_point = [&](int32_t s) {
+    const Vec3& a = points_[c.vertices[s]];
+    const Vec3& b = points_[c.vertices[(s + 1) % nv]];
+    return ClosestPointOnSegment(p, a, b);
+  };
+  int32_t best = std::clamp(*hint, 0, nseg - 1);
+  Vec3 best_point = seg_point(best);
+  double best_d = (best_point - p).squaredNorm();
+  for (int round = 0; round < 64; ++round) {
+    const int32_t start = best;
+    for (int32_t ds : {-1, 1}) {
+      int32_t s = start + ds;
+      if (c.closed) s = (s + nseg) % nseg;
+      if (s < 0 || s >= nseg) continue;
+      const Vec3 q = seg_point(s);
+      const double d = (q - p).squaredNorm();
+      if (d < best_d) best_d = d, best = s, best_point = q;
+    }
+    if (best == start) break;
+  }
+  *hint = best;
+  return best_point;
+}
+
+}  // namespace tetflow

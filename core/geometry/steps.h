@@ -1,0 +1,56 @@
+// The geometric steps of the paper (§3.1-3.5), each working on a GeomContext. Each returns the
+// largest vertex displacement of the step and counters (vertices moved, moves rejected, ...).
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+
+#include "core/geometry/move_guard.h"
+
+namespace tetflow {
+
+struct StepOutcome {
+  double max_displacement = 0;
+  std::map<std::string, int64_t> counters;
+  bool cancelled = false;
+};
+
+// §3.1, eqs. (2)-(5): averaged curvature flow on every curve, corners fixed. `step` is tau in
+// units of the curve's mean edge length squared.
+StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step);
+
+// §3.2, eqs. (6)-(8): tangential L2-gradient flow of the edge-length energy, tangent from the
+// quadratic through three neighbours, global h = L/n or local h_i (Remark 2); vertices are
+// projected back onto the original curve polyline.
+StepOutcome CurveRegularization(GeomContext& ctx, int iterations, double step, bool local_h);
+
+// §3.3, eq. (14): averaged mean curvature flow per patch, discrete mean curvature normal with
+// the mixed area of Fig. 4; volume kept by a per-patch correction along the volume gradient.
+StepOutcome PatchFairing(GeomContext& ctx, int iterations, double step);
+
+// §3.4, eqs. (15)-(16): tangential flows evening edge lengths (global h or local h_i), tangent
+// plane from a quadratic fitting surface; vertices projected back onto the original patch.
+StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, bool local_h);
+
+// Moves surface vertices along the volume gradient of their patch until each patch encloses
+// `target` (per patch, from PatchVolumes) again: the first-order correction that keeps every
+// label's volume. Returns the number of correction moves rejected by the guard.
+int64_t PatchVolumeCorrection(GeomContext& ctx, const std::vector<double>& target, int rounds);
+
+struct InteriorOptions {
+  int iterations = 4;
+  std::string objective = "worst";  // "paper" | "worst" | "paper+worst"
+  bool move_interface = true;       // also slide surface/curve vertices within their class
+  double target_quality = 0.6;      // vertices whose worst incident Q is above it are left alone
+};
+// §3.5, eq. (17) and its gradient, or the max-min quality objective (Freitag & Ollivier-Gooch).
+StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options);
+
+// Gradient of the Liu-Joe Q (eq. (1)) of tet (p0..p3) with respect to vertex i.
+Vec3 LiuJoeQGradient(const Vec3* p[4], int i);
+
+// Largest |x - x0| over vertices.
+double MaxDisplacement(const std::vector<Vec3>& before, const std::vector<Vec3>& after);
+
+}  // namespace tetflow

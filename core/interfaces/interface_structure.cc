@@ -1,0 +1,286 @@
+// Interface structure of a segmented mesh (paper §2.2): interface triangles, patches, curves,
+// corners and vertex classes.
+#include "core/interfaces/interface_structure.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "absl/strings/str_cat.h"
+
+namespace tetflow {
+namespace {
+
+struct UnionFind {
+  std::vector<int32_t> parent;
+  explicit UnionFind(size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  int32_t find(int32_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  void unite(int32_t a, int32_t b) {
+    a = find(a), b = find(b);
+    if (a == b) return;
+    if (a < b) std::swap(a, b);
+    parent[a] = b;  // smaller root wins: deterministic
+  }
+};
+
+Vec3 TriNormal(const std::vector<Vec3>& p, const Tri& t) {
+  return (p[t[1]] - p[t[0]]).cross(p[t[2]] - p[t[0]]);
+}
+
+}  // namespace
+
+absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
+    size_t num_points, const std::vector<Vec3>& points, std::vector<Tri> triangles,
+    std::vector<std::array<int32_t, 2>> pairs, std::vector<int32_t> triangle_tet,
+    const SegmentedMesh* mesh, const VertexTets* vt, double feature_angle_deg) {
+  InterfaceStructure s;
+  s.triangles = std::move(triangles);
+  s.triangle_labels = std::move(pairs);
+  s.triangle_tet = std::move(triangle_tet);
+  const int32_t nt = int32_t(s.triangles.size());
+
+  // Edge -> triangles, as a sorted flat list of (edge key, triangle).
+  std::vector<std::pair<uint64_t, int32_t>> et;
+  et.reserve(size_t(nt) * 3);
+  for (int32_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k) et.emplace_back(EdgeKey(s.triangles[t][k], s.triangles[t][(k + 1) % 3]), t);
+  std::sort(et.begin(), et.end());
+
+  // Patches: triangles of one label pair connected across edges with exactly two interface
+  // triangles (a non-manifold edge separates patches).
+  UnionFind uf(nt);
+  for (size_t i = 0; i < et.size();) {
+    size_t j = i;
+    while (j < et.size() && et[j].first == et[i].first) ++j;
+    if (j - i == 2 && s.triangle_labels[et[i].second] == s.triangle_labels[et[i + 1].second])
+      uf.unite(et[i].second, et[i + 1].second);
+    i = j;
+  }
+  s.triangle_patch.assign(nt, -1);
+  std::vector<int32_t> root_patch(nt, -1);
+  for (int32_t t = 0; t < nt; ++t) {
+    const int32_t r = uf.find(t);
+    if (root_patch[r] < 0) {
+      root_patch[r] = int32_t(s.patches.size());
+      s.patches.push_back({s.triangle_labels[t][0], s.triangle_labels[t][1]});
+    }
+    s.triangle_patch[t] = root_patch[r];
+  }
+
+  // Curve edges: != 2 triangles, two patches, or a fold sharper than the feature angle.
+  const double cos_feature = std::cos(feature_angle_deg * M_PI / 180.0);
+  std::vector<std::pair<int32_t, int32_t>> curve_edge_list;
+  // For the corner test: the patch set of each curve edge, as (smallest, largest, count).
+  std::vector<std::array<int32_t, 3>> curve_edge_patches;
+  for (size_t i = 0; i < et.size();) {
+    size_t j = i;
+    while (j < et.size() && et[j].first == et[i].first) ++j;
+    bool curve = false;
+    if (j - i != 2) {
+      curve = true;
+    } else {
+      const int32_t a = et[i].second, b = et[i + 1].second;
+      if (s.triangle_patch[a] != s.triangle_patch[b]) {
+        curve = true;
+      } else {
+        const Vec3 na = TriNormal(points, s.triangles[a]), nb = TriNormal(points, s.triangles[b]);
+        const double la = na.norm(), lb = nb.norm();
+        if (la > 0 && lb > 0 && na.dot(nb) < cos_feature * la * lb) curve = true;
+      }
+    }
+    if (curve) {
+      s.curve_edges.insert(et[i].first);
+      curve_edge_list.emplace_back(int32_t(et[i].first >> 32), int32_t(et[i].first & 0xffffffffu));
+      std::vector<int32_t> ps;
+      for (size_t k = i; k < j; ++k) ps.push_back(s.triangle_patch[et[k].second]);
+      std::sort(ps.begin(), ps.end());
+      ps.erase(std::unique(ps.begin(), ps.end()), ps.end());
+      // A compact signature of the patch set (hash of the sorted list).
+      uint64_t hsh = 1469598103934665603ull;
+      for (int32_t p : ps) hsh = (hsh ^ uint64_t(p)) * 1099511628211ull;
+      curve_edge_patches.push_back({int32_t(ps.size()), int32_t(hsh & 0x7fffffff), int32_t(hsh >> 33)});
+    }
+    i = j;
+  }
+
+  // Vertex -> interface triangles and vertex -> curve edges (compressed rows).
+  std::vector<int64_t> toff(num_points + 1, 0);
+  for (const Tri& t : s.triangles)
+    for (int32_t v : t) ++toff[v + 1];
+  for (size_t v = 0; v < num_points; ++v) toff[v + 1] += toff[v];
+  std::vector<int32_t> vtri(toff[num_points]);
+  {
+    std::vector<int64_t> fill(toff.begin(), toff.end() - 1);
+    for (int32_t t = 0; t < nt; ++t)
+      for (int32_t v : s.triangles[t]) vtri[fill[v]++] = t;
+  }
+  std::vector<int64_t> coff(num_points + 1, 0);
+  for (auto [a, b] : curve_edge_list) ++coff[a + 1], ++coff[b + 1];
+  for (size_t v = 0; v < num_points; ++v) coff[v + 1] += coff[v];
+  std::vector<int32_t> vce(coff[num_points]);  // indices into curve_edge_list
+  {
+    std::vector<int64_t> fill(coff.begin(), coff.end() - 1);
+    for (int32_t e = 0; e < int32_t(curve_edge_list.size()); ++e) {
+      vce[fill[curve_edge_list[e].first]++] = e;
+      vce[fill[curve_edge_list[e].second]++] = e;
+    }
+  }
+
+  s.vertex_class.assign(num_points, VertexClass::kInterior);
+  s.vertex_patch.assign(num_points, -1);
+  s.vertex_curve.assign(num_points, -1);
+  for (size_t v = 0; v < num_points; ++v) {
+    const int64_t t0 = toff[v], t1 = toff[v + 1];
+    if (t0 == t1) continue;  // no interface triangle: interior
+    const int64_t ncurve = coff[v + 1] - coff[v];
+    // Labels that the vertex may touch: those of its patches.
+    std::vector<int32_t> plabels;
+    std::vector<int32_t> vpatches;
+    for (int64_t k = t0; k < t1; ++k) {
+      plabels.push_back(s.triangle_labels[vtri[k]][0]);
+      plabels.push_back(s.triangle_labels[vtri[k]][1]);
+      vpatches.push_back(s.triangle_patch[vtri[k]]);
+    }
+    std::sort(plabels.begin(), plabels.end());
+    plabels.erase(std::unique(plabels.begin(), plabels.end()), plabels.end());
+    std::sort(vpatches.begin(), vpatches.end());
+    vpatches.erase(std::unique(vpatches.begin(), vpatches.end()), vpatches.end());
+    bool manifold_labels = true;
+    if (mesh != nullptr && vt != nullptr)
+      for (int32_t t : vt->of(int32_t(v)))
+        if (!std::binary_search(plabels.begin(), plabels.end(), mesh->labels[t])) manifold_labels = false;
+    VertexClass c;
+    if (!manifold_labels) {
+      c = VertexClass::kFixed;
+    } else if (ncurve == 0) {
+      // Surface vertex: one patch and its triangles form one fan (a single cycle of the link).
+      c = VertexClass::kSurface;
+      if (vpatches.size() != 1) {
+        c = VertexClass::kFixed;
+      } else {
+        const int64_t n = t1 - t0;
+        std::vector<std::array<int32_t, 2>> link(n);
+        for (int64_t k = 0; k < n; ++k) {
+          const Tri& t = s.triangles[vtri[t0 + k]];
+          const int li = t[0] == int32_t(v) ? 0 : t[1] == int32_t(v) ? 1 : 2;
+          link[k] = {t[(li + 1) % 3], t[(li + 2) % 3]};
+        }
+        // Walk the cycle from link[0].
+        std::vector<char> seen(n, 0);
+        int64_t cur = 0, count = 0;
+        int32_t next = link[0][1];
+        seen[0] = 1, count = 1;
+        for (;;) {
+          int64_t found = -1;
+          for (int64_t k = 0; k < n; ++k)
+            if (!seen[k] && (link[k][0] == next || link[k][1] == next)) { found = k; break; }
+          if (found < 0) break;
+          seen[found] = 1, ++count;
+          next = link[found][0] == next ? link[found][1] : link[found][0];
+          cur = found;
+        }
+        (void)cur;
+        if (count != n) c = VertexClass::kFixed;
+        else s.vertex_patch[v] = vpatches[0];
+      }
+    } else if (ncurve == 2) {
+      const int32_t e0 = vce[coff[v]], e1 = vce[coff[v] + 1];
+      c = curve_edge_patches[e0] == curve_edge_patches[e1] ? VertexClass::kCurve : VertexClass::kFixed;
+    } else {
+      c = VertexClass::kFixed;
+    }
+    s.vertex_class[v] = c;
+  }
+
+  // Curves: walk from every fixed vertex along its curve edges, then close the loops left.
+  std::vector<char> edge_used(curve_edge_list.size(), 0);
+  auto other = [&](int32_t e, int32_t v) {
+    return curve_edge_list[e].first == v ? curve_edge_list[e].second : curve_edge_list[e].first;
+  };
+  auto walk = [&](int32_t start, int32_t first_edge, bool closed) {
+    InterfaceStructure::Curve c;
+    c.closed = closed;
+    c.vertices.push_back(start);
+    int32_t e = first_edge, v = start;
+    const int32_t id = int32_t(s.curves.size());
+    for (;;) {
+      edge_used[e] = 1;
+      v = other(e, v);
+      if (s.vertex_class[v] != VertexClass::kCurve) {  // reached a corner
+        c.vertices.push_back(v);
+        break;
+      }
+      if (closed && v == start) break;
+      c.vertices.push_back(v);
+      s.vertex_curve[v] = id;
+      int32_t ne = -1;
+      for (int64_t k = coff[v]; k < coff[v + 1]; ++k)
+        if (!edge_used[vce[k]]) { ne = vce[k]; break; }
+      if (ne < 0) break;  // closed loop back at start
+      e = ne;
+    }
+    if (closed) s.vertex_curve[start] = id;
+    s.curves.push_back(std::move(c));
+  };
+  for (size_t v = 0; v < num_points; ++v) {
+    if (s.vertex_class[v] == VertexClass::kCurve) continue;
+    for (int64_t k = coff[v]; k < coff[v + 1]; ++k)
+      if (!edge_used[vce[k]]) walk(int32_t(v), vce[k], false);
+  }
+  for (size_t v = 0; v < num_points; ++v) {
+    if (s.vertex_class[v] != VertexClass::kCurve || s.vertex_curve[v] >= 0) continue;
+    walk(int32_t(v), vce[coff[v]], true);
+  }
+  return s;
+}
+
+absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& mesh,
+                                                           const TetNeighbors& neighbors,
+                                                           double feature_angle_deg) {
+  if (neighbors.size() != mesh.tets.size())
+    return absl::InvalidArgumentError(absl::StrCat("BuildInterfaceStructure: ", neighbors.size(),
+                                                   " neighbour rows for ", mesh.tets.size(), " tets"));
+  std::vector<Tri> tris;
+  std::vector<std::array<int32_t, 2>> pairs;
+  std::vector<int32_t> ttet;
+  for (size_t t = 0; t < mesh.tets.size(); ++t) {
+    const int32_t l = mesh.labels[t];
+    for (int f = 0; f < 4; ++f) {
+      const int32_t nb = neighbors[t][f];
+      const int32_t ln = nb == kNoTet ? 0 : mesh.labels[nb];
+      if (ln >= l) continue;  // emitted from the hi side only (and not at all inside a label)
+      const Tet& tv = mesh.tets[t];
+      tris.push_back({tv[kTetFaces[f][0]], tv[kTetFaces[f][1]], tv[kTetFaces[f][2]]});
+      pairs.push_back({ln, l});
+      ttet.push_back(int32_t(t));
+    }
+  }
+  const VertexTets vt = BuildVertexTets(mesh);
+  return BuildInterfaceFromTriangles(mesh.points.size(), mesh.points, std::move(tris), std::move(pairs),
+                                     std::move(ttet), &mesh, &vt, feature_angle_deg);
+}
+
+absl::StatusOr<InterfaceStructure> BuildSurfaceInterfaceStructure(const SegmentedMesh& mesh,
+                                                                  double feature_angle_deg) {
+  std::vector<std::array<int32_t, 2>> pairs;
+  pairs.reserve(mesh.triangles.size());
+  for (size_t t = 0; t < mesh.triangles.size(); ++t) {
+    const int32_t ref = t < mesh.triangle_labels.size() ? mesh.triangle_labels[t] : 1;
+    int32_t lo = ref / 1000, hi = ref % 1000;
+    if (lo > hi) std::swap(lo, hi);
+    if (ref < 0)
+      return absl::InvalidArgumentError(absl::StrCat("triangle ", t, ": negative ref ", ref));
+    pairs.push_back({lo, hi});
+    for (int32_t v : mesh.triangles[t])
+      if (v < 0 || size_t(v) >= mesh.points.size())
+        return absl::InvalidArgumentError(absl::StrCat("triangle ", t, ": vertex ", v, " out of range"));
+  }
+  return BuildInterfaceFromTriangles(mesh.points.size(), mesh.points, mesh.triangles, std::move(pairs),
+                                     std::vector<int32_t>(mesh.triangles.size(), -1), nullptr, nullptr,
+                                     feature_angle_deg);
+}
+
+}  // namespace tetflow

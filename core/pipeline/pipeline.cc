@@ -1,0 +1,285 @@
+// Improve(): the paper's order (§3: curves, patches, interior, topology) for a number of outer
+// iterations, reporting after every step.
+#include "core/pipeline/pipeline.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "core/geometry/move_guard.h"
+#include "core/geometry/steps.h"
+#include "core/interfaces/interface_structure.h"
+#include "core/mesh/adjacency.h"
+#include "core/quality/tet_quality.h"
+
+namespace tetflow {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+std::map<int32_t, double> LabelVolumes(const SegmentedMesh& m) {
+  std::map<int32_t, double> v;
+  // Fixed-order serial sum: deterministic.
+  for (size_t t = 0; t < m.tets.size(); ++t) v[m.labels[t]] += TetVolume(m, t);
+  return v;
+}
+
+void TriangleFigures(const SegmentedMesh& m, const std::vector<Tri>& tris, StepReport* r) {
+  r->triangle_angle_histogram.assign(180, 0);
+  if (tris.empty()) return;
+  double qmin = 1e300, qsum = 0, amin = 180, amax = 0;
+  for (const Tri& t : tris) {
+    const Vec3 &a = m.points[t[0]], &b = m.points[t[1]], &c = m.points[t[2]];
+    const double q = TriangleQuality(a, b, c);
+    qmin = std::min(qmin, q);
+    qsum += q;
+    const Vec3* p[3] = {&a, &b, &c};
+    for (int k = 0; k < 3; ++k) {
+      const Vec3 u = *p[(k + 1) % 3] - *p[k], w = *p[(k + 2) % 3] - *p[k];
+      const double ang = std::atan2(u.cross(w).norm(), u.dot(w)) * 180.0 / M_PI;
+      amin = std::min(amin, ang), amax = std::max(amax, ang);
+      r->triangle_angle_histogram[std::clamp(int(ang), 0, 179)]++;
+    }
+  }
+  r->triangle_q_min = qmin;
+  r->triangle_q_avg = qsum / double(tris.size());
+  r->triangle_angle_min = amin;
+  r->triangle_angle_max = amax;
+}
+
+}  // namespace
+
+nlohmann::json StepReportToJson(const StepReport& r, bool with_histograms) {
+  nlohmann::json j;
+  j["step"] = r.step;
+  j["iteration"] = r.iteration;
+  j["elapsed_seconds"] = r.elapsed_seconds;
+  j["step_seconds"] = r.step_seconds;
+  j["stats"] = StatsToJson(r.stats, with_histograms);
+  nlohmann::json drift = nlohmann::json::object();
+  for (auto [l, d] : r.volume_drift) drift[absl::StrCat(l)] = d;
+  j["volume_drift"] = drift;
+  j["max_volume_drift"] = r.max_volume_drift;
+  j["max_displacement"] = r.max_displacement;
+  j["max_interface_distance_over_h"] = r.max_interface_distance;
+  j["counters"] = r.counters;
+  j["surface_only"] = r.surface_only;
+  j["triangle_q_min"] = r.triangle_q_min;
+  j["triangle_q_avg"] = r.triangle_q_avg;
+  j["triangle_angle_min"] = r.triangle_angle_min;
+  j["triangle_angle_max"] = r.triangle_angle_max;
+  if (with_histograms) j["triangle_angle_histogram"] = r.triangle_angle_histogram;
+  return j;
+}
+
+std::string StepReportOneLine(const StepReport& r) {
+  std::string head = absl::StrFormat("[%2d] %-22s %7.2fs ", r.iteration, r.step, r.step_seconds);
+  if (r.surface_only)
+    return absl::StrCat(head, absl::StrFormat("tri Q min %.4f avg %.4f  angles %.2f..%.2f  ",
+                                              r.triangle_q_min, r.triangle_q_avg, r.triangle_angle_min,
+                                              r.triangle_angle_max),
+                        absl::StrFormat("disp %.3g  iface dist %.3fh", r.max_displacement,
+                                        r.max_interface_distance));
+  return absl::StrCat(head, StatsOneLine(r.stats),
+                      absl::StrFormat("  dV %.2e  disp %.3g  iface dist %.3fh", r.max_volume_drift,
+                                      r.max_displacement, r.max_interface_distance));
+}
+
+absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions& options,
+                                      const StepCallback& on_step, const CancelCheck& cancelled) {
+  if (absl::Status s = ValidateOptions(options); !s.ok()) return s;
+  const auto t_start = Clock::now();
+  const bool surface_only = mesh.is_surface_only();
+  if (!surface_only && mesh.tets.empty())
+    return absl::InvalidArgumentError("Improve: the mesh has neither tetrahedra nor triangles");
+  if (!surface_only && mesh.labels.size() != mesh.tets.size())
+    return absl::InvalidArgumentError(absl::StrCat("Improve: ", mesh.labels.size(), " labels for ",
+                                                   mesh.tets.size(), " tets"));
+
+  GeomContext ctx;
+  ctx.mesh = &mesh;
+  ctx.surface_only = surface_only;
+  ctx.threads = options.threads > 0 ? options.threads : omp_get_max_threads();
+  ctx.q_floor = options.quality_floor;
+
+  // Cancellation: polled between colours of every sweep (well under a second each) and between
+  // steps; once it answered true, it stays true.
+  bool was_cancelled = false;
+  ctx.cancelled = [&]() {
+    if (!was_cancelled && cancelled && cancelled()) was_cancelled = true;
+    return was_cancelled;
+  };
+
+  TetNeighbors neighbors;
+  InterfaceStructure iface;
+  if (surface_only) {
+    auto s = BuildSurfaceInterfaceStructure(mesh, options.feature_angle);
+    if (!s.ok()) return s.status();
+    iface = std::move(*s);
+  } else {
+    auto nb = BuildTetNeighbors(mesh);
+    if (!nb.ok()) return nb.status();
+    neighbors = std::move(*nb);
+    auto s = BuildInterfaceStructure(mesh, neighbors, options.feature_angle);
+    if (!s.ok()) return s.status();
+    iface = std::move(*s);
+  }
+  ctx.original = OriginalInterface(mesh.points, iface);
+  const std::vector<VertexClass> input_class = iface.vertex_class;
+  ctx.orig_patch = iface.vertex_patch;
+  ctx.orig_curve = iface.vertex_curve;
+  ctx.hint.assign(mesh.points.size(), -1);
+  for (size_t v = 0; v < mesh.points.size(); ++v) {
+    if (input_class[v] == VertexClass::kSurface) ctx.hint[v] = ctx.original.PatchHint(int32_t(v));
+    if (input_class[v] == VertexClass::kCurve) ctx.hint[v] = ctx.original.CurveHint(int32_t(v));
+  }
+  if (surface_only) {
+    ctx.original_tri_normal.resize(iface.triangles.size());
+    for (size_t t = 0; t < iface.triangles.size(); ++t) {
+      const Tri& tr = iface.triangles[t];
+      ctx.original_tri_normal[t] =
+          (mesh.points[tr[1]] - mesh.points[tr[0]]).cross(mesh.points[tr[2]] - mesh.points[tr[0]]);
+    }
+  }
+  ctx.iface = std::move(iface);
+  ctx.Refresh();
+
+  ImproveResult result;
+  QualityStats stats = ComputeStats(mesh, surface_only ? nullptr : &neighbors);
+  result.initial = stats;
+  // h: the input mean edge length (tet edges; interface edges for surface-only meshes).
+  if (surface_only) {
+    double sum = 0;
+    for (const Tri& t : ctx.iface.triangles)
+      for (int k = 0; k < 3; ++k) sum += (mesh.points[t[k]] - mesh.points[t[(k + 1) % 3]]).norm();
+    ctx.h = ctx.iface.triangles.empty() ? 1 : sum / (3.0 * double(ctx.iface.triangles.size()));
+  } else {
+    ctx.h = stats.edge_length_mean > 0 ? stats.edge_length_mean : 1;
+  }
+  ctx.max_distance = options.max_interface_distance * ctx.h;
+  const std::map<int32_t, double> input_volume = LabelVolumes(mesh);
+  const std::vector<Vec3> input_points = mesh.points;
+
+  auto interface_distance = [&]() {
+    double worst = 0;
+    for (size_t v = 0; v < mesh.points.size(); ++v) {
+      const VertexClass c = input_class[v];
+      if (c != VertexClass::kSurface && c != VertexClass::kCurve) continue;
+      int32_t hint = ctx.hint[v];
+      const Vec3 q = c == VertexClass::kSurface
+                         ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], mesh.points[v], &hint)
+                         : ctx.original.ClosestOnCurve(ctx.orig_curve[v], mesh.points[v], &hint);
+      worst = std::max(worst, (q - mesh.points[v]).norm());
+    }
+    return worst / ctx.h;
+  };
+
+  auto report = [&](const std::string& step, int iteration, double step_seconds, const StepOutcome* o) {
+    StepReport r;
+    r.step = step;
+    r.iteration = iteration;
+    r.step_seconds = step_seconds;
+    r.surface_only = surface_only;
+    r.stats = stats;
+    if (!surface_only) {
+      const auto vol = LabelVolumes(mesh);
+      for (auto [l, v0] : input_volume) {
+        auto it = vol.find(l);
+        const double v = it == vol.end() ? 0 : it->second;
+        const double d = v0 != 0 ? (v - v0) / std::abs(v0) : 0;
+        r.volume_drift[l] = d;
+        r.max_volume_drift = std::max(r.max_volume_drift, std::abs(d));
+      }
+    }
+    if (o) {
+      r.max_displacement = o->max_displacement;
+      r.counters = o->counters;
+    } else if (step == "final") {
+      r.max_displacement = MaxDisplacement(input_points, mesh.points);
+    }
+    r.max_interface_distance = interface_distance();
+    TriangleFigures(mesh, ctx.iface.triangles, &r);
+    r.elapsed_seconds = Seconds(t_start, Clock::now());
+    ++result.steps;
+    if (on_step) on_step(r);
+  };
+
+  report("input", 0, 0, nullptr);
+
+  // Runs one geometric step; reverts it when it would take a label's volume past the budget.
+  auto run_step = [&](const std::string& name, int iteration, const std::function<StepOutcome()>& fn) -> bool {
+    if (ctx.cancelled()) return false;
+    const auto t0 = Clock::now();
+    const std::vector<Vec3> before = mesh.points;
+    StepOutcome o = fn();
+    if (!surface_only) {
+      const auto vol = LabelVolumes(mesh);
+      double worst = 0;
+      for (auto [l, v0] : input_volume)
+        if (v0 != 0) worst = std::max(worst, std::abs(vol.at(l) - v0) / std::abs(v0));
+      if (worst > 0.9 * options.max_volume_change) {
+        mesh.points = before;
+        o.counters["reverted_for_volume"] = 1;
+        o.max_displacement = 0;
+      }
+    }
+    stats = ComputeStats(mesh, surface_only ? nullptr : &neighbors);
+    report(name, iteration, Seconds(t0, Clock::now()), &o);
+    return !o.cancelled && !ctx.cancelled();
+  };
+
+  InteriorOptions io;
+  io.iterations = options.interior_iterations;
+  io.objective = options.interior_objective;
+  io.move_interface = options.interior_move_interface;
+  io.target_quality = options.interior_target_quality;
+
+  double prev_qmin = stats.q_min;
+  int64_t prev_bad = stats.q_bins[0];
+  bool ok = true;
+  for (int it = 1; it <= options.outer_iterations && ok; ++it) {
+    result.iterations = it;
+    if (ok && options.curve_fairing && options.curve_fairing_iterations > 0)
+      ok = run_step("curve_fairing", it, [&] {
+        return CurveFairing(ctx, options.curve_fairing_iterations, options.curve_fairing_step);
+      });
+    if (ok && options.curve_regularization && options.curve_regularization_iterations > 0)
+      ok = run_step("curve_regularization", it, [&] {
+        return CurveRegularization(ctx, options.curve_regularization_iterations,
+                                   options.curve_regularization_step, options.local_h);
+      });
+    if (ok && options.patch_fairing && options.patch_fairing_iterations > 0)
+      ok = run_step("patch_fairing", it, [&] {
+        return PatchFairing(ctx, options.patch_fairing_iterations, options.patch_fairing_step);
+      });
+    if (ok && options.patch_regularization && options.patch_regularization_iterations > 0)
+      ok = run_step("patch_regularization", it, [&] {
+        return PatchRegularization(ctx, options.patch_regularization_iterations,
+                                   options.patch_regularization_step, options.local_h);
+      });
+    if (ok && !surface_only && options.interior_smoothing && options.interior_iterations > 0)
+      ok = run_step("interior_smoothing", it, [&] { return InteriorSmoothing(ctx, io); });
+    // The topology step (§3.6) is wired in here once core/topology/topology.cc lands.
+    if (!ok) break;
+    if (options.stop_when_stalled && !surface_only && it > 1) {
+      const bool better = stats.q_min > prev_qmin + 1e-4 || stats.q_bins[0] < prev_bad;
+      if (!better) break;
+    }
+    prev_qmin = stats.q_min;
+    prev_bad = stats.q_bins[0];
+  }
+  if (ctx.cancelled()) return absl::CancelledError("Improve: cancelled; the mesh is valid but partly improved");
+  report("final", result.iterations, 0, nullptr);
+  result.final = stats;
+  return result;
+}
+
+}  // namespace tetflow
