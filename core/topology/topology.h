@@ -17,13 +17,21 @@ struct TopologyOptions {
   double quality_threshold = 0.4;  // epsilon of Algorithm 1 (Liu-Joe Q)
   int passes = 4;                  // sweeps of Algorithm 1
   double coplanar_angle_deg = 3.0; // interface triangles replaced only when this close to flat
-  bool edge_removal = true;
-  bool interface_flips = true;
-  int threads = 0;                 // 0 = all; the result does not depend on it
+  bool edge_removal = true;        // rings of >= 5 tets (interior) / >= 3 (exterior boundary)
+  bool interface_flips = true;     // operations that replace interface or exterior triangles:
+                                   // interface edge removal (Fig. 6), 2-2, boundary edge removal
+  double max_volume_change = 1e-3; // per label, relative to its input volume: budget for the net
+                                   // volume moved by interface / boundary flips (thin wedges)
+  int threads = 0;                 // 0 = all; the result does not depend on it (sequential)
 };
 
 struct TopologyReport {
-  std::map<std::string, int64_t> counters;  // operations done, e.g. "flip23", "edge_removal"
+  // Operations done: "flip23", "flip32", "flip44", "flip22", "edge_removal",
+  // "interface_edge_removal", "boundary_edge_removal"; "attempts" (bad tets examined),
+  // "passes" (sweeps run), "tets_before", "tets_after".
+  std::map<std::string, int64_t> counters;
+  // Net volume change per label (new - input), from the operations that moved an interface.
+  std::map<int32_t, double> volume_change;
 };
 
 // Improves `mesh` in place: tets are replaced, labels kept per region, vertex positions and

@@ -1,0 +1,117 @@
+#include "core/topology/legality.h"
+
+#include <cmath>
+
+#include "core/mesh/orientation.h"
+#include "core/quality/tet_quality.h"
+
+namespace tetflow::topology {
+
+double NewTetQuality(const std::vector<Vec3>& p, const Tet& t) {
+  const Vec3 &a = p[t[0]], &b = p[t[1]], &c = p[t[2]], &d = p[t[3]];
+  if (CertainOrientation(a, b, c, d) <= 0) return kRefused;
+  return LiuJoeQ(a, b, c, d);
+}
+
+const char* OpName(Op op) {
+  switch (op) {
+    case Op::kNone: return "none";
+    case Op::kFlip23: return "flip23";
+    case Op::kFlip32: return "flip32";
+    case Op::kFlip44: return "flip44";
+    case Op::kFlip22: return "flip22";
+    case Op::kEdgeRemoval: return "edge_removal";
+    case Op::kInterfaceEdgeRemoval: return "interface_edge_removal";
+    case Op::kBoundaryEdgeRemoval: return "boundary_edge_removal";
+  }
+  return "?";
+}
+
+void VolumeBudget::Init(const MutableMesh& m, double relative) {
+  index_.clear();
+  std::vector<double> volume;
+  for (int32_t t = 0; t < m.num_slots(); ++t) {
+    if (!m.alive(t)) continue;
+    auto [it, inserted] = index_.try_emplace(m.label(t), static_cast<int>(volume.size()));
+    if (inserted) volume.push_back(0);
+    const Tet& v = m.tet(t);
+    const auto& p = m.points();
+    volume[it->second] += SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
+  }
+  budget_.resize(volume.size());
+  for (size_t i = 0; i < volume.size(); ++i) budget_[i] = relative * std::abs(volume[i]);
+  net_.assign(volume.size(), 0.0);
+}
+
+int VolumeBudget::Index(int32_t label) const {
+  auto it = index_.find(label);
+  return it == index_.end() ? -1 : it->second;
+}
+
+bool VolumeBudget::Allows(int32_t label, double delta) const {
+  const int i = Index(label);
+  if (i < 0) return false;
+  return std::abs(net_[i] + delta) <= budget_[i];
+}
+
+void VolumeBudget::Apply(int32_t label, double delta) {
+  const int i = Index(label);
+  if (i >= 0) net_[i] += delta;
+}
+
+double VolumeBudget::net_change(int32_t label) const {
+  const int i = Index(label);
+  return i < 0 ? 0.0 : net_[i];
+}
+
+double VolumeBudget::budget(int32_t label) const {
+  const int i = Index(label);
+  return i < 0 ? 0.0 : budget_[i];
+}
+
+bool TrianglesCoplanar(const FlipContext& ctx, const SideTriangle* tris, int n) {
+  const auto& p = ctx.mesh->points();
+  std::array<Vec3, 8> nrm;
+  if (n > 8) return false;
+  for (int i = 0; i < n; ++i) {
+    const Vec3& a = p[tris[i].p];
+    Vec3 v = (p[tris[i].q] - a).cross(p[tris[i].r] - a);
+    const double len = v.norm();
+    if (!(len > 0)) return false;
+    v /= len;
+    const double side = v.dot(p[tris[i].side] - a);
+    if (!(side != 0)) return false;
+    nrm[i] = side > 0 ? v : Vec3(-v);
+  }
+  for (int i = 0; i < n; ++i)
+    for (int j = i + 1; j < n; ++j)
+      if (nrm[i].dot(nrm[j]) < ctx.cos_coplanar) return false;
+  return true;
+}
+
+bool CheckVolumeBudget(const FlipContext& ctx, Candidate* c) {
+  const auto& p = ctx.mesh->points();
+  auto vol = [&](const Tet& v) { return SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]); };
+  c->n_vol = 0;
+  auto add = [&](int32_t label, double dv) {
+    for (int i = 0; i < c->n_vol; ++i)
+      if (c->vol_label[i] == label) {
+        c->vol_delta[i] += dv;
+        return true;
+      }
+    if (c->n_vol >= 2) return false;
+    c->vol_label[c->n_vol] = label;
+    c->vol_delta[c->n_vol++] = dv;
+    return true;
+  };
+  for (int i = 0; i < c->n_old; ++i)
+    if (!add(ctx.mesh->label(c->old_tets[i]), -vol(ctx.mesh->tet(c->old_tets[i])))) return false;
+  for (int i = 0; i < c->n_new; ++i)
+    if (!add(c->new_labels[i], vol(c->new_tets[i]))) return false;
+  if (ctx.budget == nullptr) return true;
+  for (int i = 0; i < c->n_vol; ++i)
+    if (!ctx.budget->Allows(c->vol_label[i], c->vol_delta[i])) return false;
+  return true;
+}
+
+}  // namespace tetflow::topology

@@ -1,0 +1,93 @@
+// What makes a flip legal (paper §3.6: "the boundary is not destroyed and no inverted
+// tetrahedron is produced"), in one place: certified positive new tets, interface and exterior
+// triangles replaced only by coplanar ones, curve edges kept, per-label volume budget.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <limits>
+#include <vector>
+
+#include "absl/container/flat_hash_map.h"
+#include "core/interfaces/interface_structure.h"
+#include "core/topology/mutable_mesh.h"
+
+namespace tetflow::topology {
+
+inline constexpr double kRefused = -std::numeric_limits<double>::infinity();
+
+// Liu-Joe Q of a tet the operation would create, or kRefused when its orientation is not
+// certainly positive (CertainOrientation: an uncertain sign counts as inverted).
+double NewTetQuality(const std::vector<Vec3>& p, const Tet& t);
+
+enum class Op : uint8_t {
+  kNone,
+  kFlip23,
+  kFlip32,
+  kFlip44,
+  kFlip22,                 // two coplanar exterior triangles of one tet label
+  kEdgeRemoval,            // interior edge, ring of >= 5 tets
+  kInterfaceEdgeRemoval,   // edge on an interface between two labels (Fig. 6)
+  kBoundaryEdgeRemoval,    // exterior boundary edge, ring of >= 3 tets
+};
+const char* OpName(Op op);
+
+// One evaluated operation: which tets go, which come, and the worst new quality.
+struct Candidate {
+  Op op = Op::kNone;
+  double min_q = kRefused;
+  int n_old = 0, n_new = 0;
+  std::array<int32_t, kMaxOld> old_tets;
+  std::array<Tet, kMaxNew> new_tets;
+  std::array<int32_t, kMaxNew> new_labels;
+  // Volume change per label (operations that move an interface or the boundary).
+  int n_vol = 0;
+  std::array<int32_t, 2> vol_label;
+  std::array<double, 2> vol_delta;
+};
+
+// Cumulative per-label volume change against a budget of `relative` x the label's input
+// volume. Labels are mapped to dense indices once.
+class VolumeBudget {
+ public:
+  void Init(const MutableMesh& m, double relative);
+  bool Allows(int32_t label, double delta) const;
+  void Apply(int32_t label, double delta);
+  double net_change(int32_t label) const;
+  double budget(int32_t label) const;
+
+ private:
+  int Index(int32_t label) const;
+  absl::flat_hash_map<int32_t, int> index_;
+  std::vector<double> budget_, net_;
+};
+
+// Shared state of one ImproveTopology call.
+struct FlipContext {
+  const MutableMesh* mesh = nullptr;
+  const InterfaceStructure* iface = nullptr;
+  double cos_coplanar = 1.0;   // cos(coplanar_angle)
+  bool edge_removal = true;    // rings of >= 5 (interior) / >= 3 (exterior) tets
+  bool interface_flips = true; // operations that replace interface or exterior triangles
+  const VolumeBudget* budget = nullptr;
+
+  bool is_curve_edge(int32_t a, int32_t b) const {
+    return iface != nullptr && iface->is_curve_edge(a, b);
+  }
+};
+
+// A triangle of an interface or of the exterior boundary with a vertex `side` of a tet on the
+// side whose label we look from; the normal is taken pointing towards `side`.
+struct SideTriangle {
+  int32_t p, q, r, side;
+};
+
+// True when every pair of the triangles' side-oriented normals makes an angle within the
+// coplanar angle (and none is degenerate): the surface keeps its shape up to a thin wedge.
+bool TrianglesCoplanar(const FlipContext& ctx, const SideTriangle* tris, int n);
+
+// Per-label volume change of the candidate, checked against the budget. Sets c->n_vol and
+// the deltas; returns false when the budget refuses it.
+bool CheckVolumeBudget(const FlipContext& ctx, Candidate* c);
+
+}  // namespace tetflow::topology

@@ -1,0 +1,67 @@
+// A tet mesh that changes in place under flips: flat arrays of tets, labels, cached quality and
+// tet-tet adjacency across faces, with a free list of dead slots. A flip replaces a small set
+// of tets (a cavity) by another set with the same outer faces (or, at the exterior boundary and
+// on interfaces, faces changed only where the operation says so); the adjacency is relinked
+// locally, never rebuilt. Compact() writes the live tets back densely.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "core/mesh/adjacency.h"
+#include "core/mesh/segmented_mesh.h"
+
+namespace tetflow::topology {
+
+// Largest ring of tets around an edge that edge removal looks at (Shewchuk reports that
+// rings beyond ~7 rarely pay; 12 bounds the O(m^3) dynamic programme to a few microseconds).
+inline constexpr int kMaxRing = 12;
+// Upper bounds on a cavity: an edge removal of a ring of kMaxRing tets gives 2 (m - 2) tets.
+inline constexpr int kMaxOld = kMaxRing;
+inline constexpr int kMaxNew = 2 * kMaxRing;
+
+class MutableMesh {
+ public:
+  // Builds the adjacency of `mesh` (one global match, the only one).
+  static absl::StatusOr<MutableMesh> Build(const SegmentedMesh& mesh);
+
+  const std::vector<Vec3>& points() const { return *points_; }
+  int32_t num_slots() const { return static_cast<int32_t>(tets_.size()); }
+  int64_t num_alive() const { return alive_count_; }
+  bool alive(int32_t t) const { return alive_[t] != 0; }
+  const Tet& tet(int32_t t) const { return tets_[t]; }
+  int32_t label(int32_t t) const { return labels_[t]; }
+  double quality(int32_t t) const { return quality_[t]; }
+  // Neighbour across face i of t (the face opposite local vertex i), or kNoTet.
+  int32_t neighbor(int32_t t, int i) const { return nbr_[t][i]; }
+
+  // Replaces the tets `old_tets` (alive, distinct) by `new_tets` with `new_labels`. Every face
+  // of a new tet that is not shared by two new tets is matched with the old cavity's outer
+  // faces (which keep their outer neighbours); faces matching no outer face with a neighbour
+  // are exterior boundary. Fails (without changing anything) when an outer face with a
+  // neighbour is not covered exactly once, i.e. the new tets do not fill the cavity.
+  // `out_slots`, if given, receives the slots of the new tets.
+  absl::Status Replace(const int32_t* old_tets, int n_old, const Tet* new_tets,
+                       const int32_t* new_labels, int n_new, int32_t* out_slots = nullptr);
+
+  // Checks that the adjacency is symmetric and that neighbours share the face (tests).
+  absl::Status CheckConsistency() const;
+
+  // Writes the live tets, in slot order, into mesh.tets / mesh.labels (points untouched).
+  void Compact(SegmentedMesh& mesh) const;
+
+ private:
+  const std::vector<Vec3>* points_ = nullptr;
+  std::vector<Tet> tets_;
+  std::vector<int32_t> labels_;
+  std::vector<double> quality_;
+  std::vector<std::array<int32_t, 4>> nbr_;
+  std::vector<uint8_t> alive_;
+  std::vector<int32_t> free_;  // dead slots, reused last-in first-out
+  int64_t alive_count_ = 0;
+};
+
+}  // namespace tetflow::topology

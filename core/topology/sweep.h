@@ -1,0 +1,35 @@
+// Algorithm 1 of the paper (face swapping), extended with edge removal: for every tet with
+// Q < epsilon, in slot order, evaluate every legal operation that removes one of its faces or
+// edges and apply the one whose worst new tet is best, if that beats the tet's Q. Repeated
+// until a pass changes nothing or the pass limit. Sequential and in a fixed order, hence
+// deterministic whatever the thread count.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+
+#include "absl/status/status.h"
+#include "core/topology/legality.h"
+#include "core/topology/mutable_mesh.h"
+
+namespace tetflow::topology {
+
+struct SweepOptions {
+  double quality_threshold = 0.4;
+  int passes = 4;
+};
+
+// The best legal operation removing a face or an edge of tet t (Algorithm 1 steps a-c);
+// c->op == Op::kNone when there is none.
+void BestOperation(const FlipContext& ctx, int32_t t, Candidate* c);
+
+// Runs the sweeps on `m`. Counters: one per operation name, "attempts" (bad tets examined),
+// "passes". `cancelled` is polled every few hundred bad tets; on cancellation the mesh is
+// consistent and CancelledError is returned.
+absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
+                       const SweepOptions& options, const std::function<bool()>& cancelled,
+                       std::map<std::string, int64_t>& counters);
+
+}  // namespace tetflow::topology

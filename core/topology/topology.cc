@@ -1,0 +1,66 @@
+#include "core/topology/topology.h"
+
+#include <cmath>
+
+#include "absl/strings/str_format.h"
+#include "core/topology/legality.h"
+#include "core/topology/mutable_mesh.h"
+#include "core/topology/sweep.h"
+
+namespace tetflow {
+
+absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
+                                               const InterfaceStructure& iface,
+                                               const TopologyOptions& options,
+                                               const std::function<bool()>& cancelled) {
+  if (!(options.quality_threshold > 0 && options.quality_threshold <= 1))
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: quality_threshold %g out of range (0, 1]", options.quality_threshold));
+  if (options.passes < 0)
+    return absl::InvalidArgumentError(
+        absl::StrFormat("topology: passes %d must be >= 0", options.passes));
+  if (!(options.coplanar_angle_deg >= 0 && options.coplanar_angle_deg <= 30))
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: coplanar_angle_deg %g out of range [0, 30]", options.coplanar_angle_deg));
+  if (!(options.max_volume_change >= 0 && options.max_volume_change <= 0.1))
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: max_volume_change %g out of range [0, 0.1]", options.max_volume_change));
+  if (!iface.vertex_class.empty() && iface.vertex_class.size() != mesh.points.size())
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: interface structure has %d vertex classes for a mesh of %d vertices "
+        "(built for another mesh?)",
+        iface.vertex_class.size(), mesh.points.size()));
+  for (size_t t = 0; t < mesh.tets.size(); ++t)
+    for (int32_t v : mesh.tets[t])
+      if (v < 0 || static_cast<size_t>(v) >= mesh.points.size())
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "topology: tet %d has vertex %d out of range [0, %d)", t, v, mesh.points.size()));
+
+  TopologyReport report;
+  report.counters["tets_before"] = static_cast<int64_t>(mesh.tets.size());
+  auto built = topology::MutableMesh::Build(mesh);
+  if (!built.ok()) return built.status();
+  topology::MutableMesh& m = *built;
+
+  topology::FlipContext ctx;
+  ctx.iface = &iface;
+  ctx.cos_coplanar = std::cos(options.coplanar_angle_deg * M_PI / 180.0);
+  ctx.edge_removal = options.edge_removal;
+  ctx.interface_flips = options.interface_flips;
+  topology::VolumeBudget budget;
+  budget.Init(m, options.max_volume_change);
+
+  topology::SweepOptions so;
+  so.quality_threshold = options.quality_threshold;
+  so.passes = options.passes;
+  absl::Status s = topology::RunSweeps(m, ctx, budget, so, cancelled, report.counters);
+  // Whatever happened, the mesh written back is valid: every applied flip was complete.
+  m.Compact(mesh);
+  report.counters["tets_after"] = static_cast<int64_t>(mesh.tets.size());
+  for (int32_t l : mesh.labels)
+    if (!report.volume_change.count(l)) report.volume_change[l] = budget.net_change(l);
+  if (!s.ok()) return s;
+  return report;
+}
+
+}  // namespace tetflow
