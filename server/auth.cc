@@ -1,0 +1,67 @@
+#include "server/auth.h"
+
+#include <fstream>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
+
+namespace tetflow::server {
+namespace {
+
+// A stable tenant name for a token listed without one (the token itself is never stored).
+std::string TenantOfToken(const std::string& token) {
+  uint64_t h = 1469598103934665603ull;  // FNV-1a
+  for (unsigned char c : token) h = (h ^ c) * 1099511628211ull;
+  return absl::StrFormat("token-%016x", h);
+}
+
+}  // namespace
+
+absl::StatusOr<TokenAuth> TokenAuth::FromFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open token file"));
+  TokenAuth a;
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    absl::string_view l = absl::StripAsciiWhitespace(line);
+    if (l.empty() || l[0] == '#') continue;
+    std::vector<std::string> parts = absl::StrSplit(l, absl::ByAnyChar(" \t"), absl::SkipEmpty());
+    if (parts.size() > 2)
+      return absl::InvalidArgumentError(
+          absl::StrCat(path, ":", n, ": expected 'TOKEN [TENANT]', got ", parts.size(), " words"));
+    if (a.tokens_.count(parts[0]))
+      return absl::InvalidArgumentError(absl::StrCat(path, ":", n, ": duplicate token"));
+    a.tokens_[parts[0]] = parts.size() == 2 ? parts[1] : TenantOfToken(parts[0]);
+  }
+  if (a.tokens_.empty()) return absl::InvalidArgumentError(absl::StrCat(path, ": no tokens"));
+  return a;
+}
+
+TokenAuth TokenAuth::FromMap(std::map<std::string, std::string> token_to_tenant) {
+  TokenAuth a;
+  for (auto& [t, tenant] : token_to_tenant) a.tokens_[t] = tenant.empty() ? TenantOfToken(t) : tenant;
+  return a;
+}
+
+absl::StatusOr<std::string> TokenAuth::Authenticate(const grpc::ServerContext& context) const {
+  if (!enabled()) return std::string();
+  const auto& md = context.client_metadata();
+  auto it = md.find("authorization");
+  if (it == md.end())
+    return absl::UnauthenticatedError("missing 'authorization: Bearer TOKEN' metadata");
+  absl::string_view v(it->second.data(), it->second.size());
+  v = absl::StripAsciiWhitespace(v);
+  if (!absl::StartsWithIgnoreCase(v, "bearer "))
+    return absl::UnauthenticatedError("authorization metadata is not 'Bearer TOKEN'");
+  const std::string token(absl::StripAsciiWhitespace(v.substr(7)));
+  auto t = tokens_.find(token);
+  if (t == tokens_.end()) return absl::UnauthenticatedError("invalid token");
+  return t->second;
+}
+
+}  // namespace tetflow::server

@@ -1,0 +1,43 @@
+// The production job runner: the only place the server calls the engine.
+#include <cstdio>
+
+#include "absl/strings/str_cat.h"
+#include "core/pipeline/options.h"
+#include "core/pipeline/pipeline.h"
+#include "server/mesh_convert.h"
+#include "server/server.h"
+
+namespace tetflow::server {
+
+JobRunner MakeEngineRunner(JobStore* store) {
+  return [store](v1::Job& job, const StepSink& on_step, const CancelledFn& cancelled,
+                 std::string* result) -> absl::Status {
+    ImproveOptions options;
+    for (const auto& [name, value] : job.options())
+      if (absl::Status s = SetOption(options, name, value); !s.ok()) return s;
+    auto blob = store->GetBlob(job.job_id(), "input");
+    if (!blob.ok()) return blob.status();
+    auto mesh = DecodeMesh(*blob);
+    std::string().swap(*blob);
+    if (!mesh.ok()) return mesh.status();
+    auto r = Improve(
+        *mesh, options,
+        [&](const StepReport& report) {
+          v1::StepEvent e;
+          StepReportToProto(report, &e);
+          on_step(e);
+        },
+        cancelled);
+    if (!r.ok()) return r.status();
+    StatsToProto(r->initial, job.mutable_initial_stats());
+    StatsToProto(r->final, job.mutable_final_stats());
+    *result = EncodeMesh(*mesh);
+    return absl::OkStatus();
+  };
+}
+
+absl::StatusOr<std::unique_ptr<TetflowServer>> StartWithEngine(const ServerConfig& config) {
+  return TetflowServer::Start(config, [](JobStore* s) { return MakeEngineRunner(s); });
+}
+
+}  // namespace tetflow::server

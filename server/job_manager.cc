@@ -1,0 +1,357 @@
+#include "server/job_manager.h"
+
+#include <cstdio>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+
+namespace tetflow::server {
+namespace {
+
+void SetNow(google::protobuf::Timestamp* ts) {
+  const absl::Time now = absl::Now();
+  const int64_t ns = absl::ToUnixNanos(now);
+  ts->set_seconds(ns / 1000000000);
+  ts->set_nanos(int32_t(ns % 1000000000));
+}
+
+double SecondsSince(const google::protobuf::Timestamp& ts) {
+  if (ts.seconds() == 0 && ts.nanos() == 0) return 0;
+  const absl::Time t = absl::FromUnixSeconds(ts.seconds()) + absl::Nanoseconds(ts.nanos());
+  return absl::ToDoubleSeconds(absl::Now() - t);
+}
+
+void SetError(v1::Error* e, const absl::Status& s) {
+  e->set_code(int32_t(s.code()));
+  e->set_message(std::string(s.message()));
+}
+
+}  // namespace
+
+bool IsTerminal(v1::JobState s) {
+  return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED;
+}
+
+JobManager::JobManager(JobStore* store, JobRunner runner, JobManagerOptions options)
+    : store_(store), runner_(std::move(runner)), options_(options) {}
+
+JobManager::~JobManager() { Shutdown(absl::ZeroDuration()); }
+
+void JobManager::Log(const v1::Job& job, v1::JobState from, const std::string& what) const {
+  if (!options_.log) return;
+  std::fprintf(stderr, "tetflow-server: job %s %s -> %s%s%s\n", job.job_id().c_str(),
+               v1::JobState_Name(from).c_str(), v1::JobState_Name(job.state()).c_str(),
+               what.empty() ? "" : ": ", what.c_str());
+}
+
+absl::Status JobManager::AppendLocked(StoredJob& job, v1::JobEvent event) {
+  const int64_t seq = job.job.last_sequence() + 1;
+  event.set_job_id(job.job.job_id());
+  event.set_sequence(seq);
+  SetNow(event.mutable_time());
+  v1::Job before = job.job;
+  job.job.set_last_sequence(seq);
+  if (absl::Status s = store_->AppendEvent(event, &job); !s.ok()) {
+    job.job = std::move(before);
+    return s;
+  }
+  if (IsTerminal(job.job.state())) last_seq_.erase(job.job.job_id());
+  else last_seq_[job.job.job_id()] = seq;
+  event_cv_.notify_all();
+  return absl::OkStatus();
+}
+
+absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to,
+                                          const std::string& reason, absl::Status error) {
+  const v1::JobState from = job.job.state();
+  job.job.set_state(to);
+  v1::JobEvent ev;
+  v1::StateChange* sc = ev.mutable_state_change();
+  sc->set_state(to);
+  sc->set_reason(reason);
+  if (!error.ok()) {
+    SetError(sc->mutable_error(), error);
+    SetError(job.job.mutable_error(), error);
+  }
+  if (to == v1::RUNNING) {
+    SetNow(job.job.mutable_start_time());
+    job.job.set_attempts(job.job.attempts() + 1);
+  }
+  if (to == v1::QUEUED) {
+    job.job.clear_start_time();
+    job.job.clear_current_step();
+    job.job.clear_current_iteration();
+  }
+  if (IsTerminal(to)) SetNow(job.job.mutable_end_time());
+  absl::Status s = AppendLocked(job, std::move(ev));
+  if (!s.ok()) {
+    job.job.set_state(from);
+    return s;
+  }
+  std::string what = reason;
+  if (to == v1::RUNNING)
+    what += absl::StrFormat(" (attempt %d, queued %.3fs)", job.job.attempts(),
+                            SecondsSince(job.job.create_time()));
+  if (IsTerminal(to) || (from == v1::RUNNING && to == v1::QUEUED))
+    what += absl::StrFormat(" (ran %.3fs, total %.3fs)", SecondsSince(job.job.start_time()),
+                            SecondsSince(job.job.create_time()));
+  if (!error.ok()) what += absl::StrCat(" [", error.ToString(), "]");
+  Log(job.job, from, what);
+  return absl::OkStatus();
+}
+
+absl::Status JobManager::Start() {
+  std::unique_lock<std::mutex> lock(mu_);
+  if (started_) return absl::FailedPreconditionError("job manager already started");
+  started_ = true;
+  // Recover: jobs left QUEUED or RUNNING by the previous process, in submission order.
+  std::string token;
+  do {
+    auto page = store_->ListJobs(std::nullopt, {v1::QUEUED, v1::RUNNING}, token, 500);
+    if (!page.ok()) return page.status();
+    for (StoredJob& j : page->jobs) {
+      if (j.job.state() == v1::RUNNING) {
+        absl::Status s = options_.requeue_interrupted
+                             ? TransitionLocked(j, v1::QUEUED, "interrupted: re-queued after restart",
+                                                absl::OkStatus())
+                             : TransitionLocked(j, v1::FAILED, "interrupted",
+                                                absl::AbortedError("interrupted"));
+        if (!s.ok()) return s;
+      }
+      if (j.job.state() == v1::QUEUED) {
+        last_seq_[j.job.job_id()] = j.job.last_sequence();
+        queue_.push_back(j.job.job_id());
+      }
+    }
+    token = page->next_page_token;
+  } while (!token.empty());
+  for (int i = 0; i < std::max(1, options_.max_running); ++i)
+    workers_.emplace_back([this] { Worker(); });
+  return absl::OkStatus();
+}
+
+absl::Status JobManager::CheckAccepting() const {
+  if (stopping_) return absl::UnavailableError("server is shutting down: not accepting jobs");
+  std::lock_guard<std::mutex> lock(mu_);
+  if (int(queue_.size()) >= options_.max_queued)
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "job queue is full (", queue_.size(), " queued, limit ", options_.max_queued, "): retry later"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created) {
+  *created = false;
+  std::lock_guard<std::mutex> lock(mu_);
+  if (!job.job.request_id().empty()) {
+    auto existing = store_->FindByRequestId(job.owner, job.job.request_id());
+    if (existing.ok()) return existing;
+    if (!absl::IsNotFound(existing.status())) return existing.status();
+  }
+  if (stopping_) return absl::UnavailableError("server is shutting down: not accepting jobs");
+  if (int(queue_.size()) >= options_.max_queued)
+    return absl::ResourceExhaustedError(absl::StrCat(
+        "job queue is full (", queue_.size(), " queued, limit ", options_.max_queued, "): retry later"));
+  job.job.set_state(v1::JOB_STATE_UNSPECIFIED);
+  job.job.set_last_sequence(0);
+  SetNow(job.job.mutable_create_time());
+  auto stored = store_->CreateJob(job, created);
+  if (!stored.ok() || !*created) return stored;
+  StoredJob j = *std::move(stored);
+  if (absl::Status s = TransitionLocked(j, v1::QUEUED, "submitted", absl::OkStatus()); !s.ok())
+    return s;
+  queue_.push_back(j.job.job_id());
+  work_cv_.notify_one();
+  return j;
+}
+
+absl::StatusOr<StoredJob> JobManager::Cancel(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (auto it = running_.find(job_id); it != running_.end()) {
+    int expected = int(Stop::kNone);
+    it->second->stop.compare_exchange_strong(expected, int(Stop::kCancel));
+    return it->second->job;
+  }
+  auto j = store_->GetJob(job_id);
+  if (!j.ok()) return j.status();
+  if (j->job.state() == v1::QUEUED) {
+    for (auto q = queue_.begin(); q != queue_.end(); ++q)
+      if (*q == job_id) {
+        queue_.erase(q);
+        break;
+      }
+    if (absl::Status s = TransitionLocked(*j, v1::CANCELLED, "cancelled while queued",
+                                          absl::CancelledError("cancelled by client"));
+        !s.ok())
+      return s;
+  }
+  return j;
+}
+
+absl::Status JobManager::Delete(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (auto it = running_.find(job_id); it != running_.end())
+    it->second->stop.store(int(Stop::kDelete));  // the worker drops its outcome
+  for (auto q = queue_.begin(); q != queue_.end(); ++q)
+    if (*q == job_id) {
+      queue_.erase(q);
+      break;
+    }
+  last_seq_.erase(job_id);
+  event_cv_.notify_all();
+  if (options_.log) std::fprintf(stderr, "tetflow-server: job %s deleted\n", job_id.c_str());
+  return store_->DeleteJob(job_id);
+}
+
+bool JobManager::WaitForEvent(const std::string& job_id, int64_t after_sequence,
+                              absl::Time deadline) {
+  std::unique_lock<std::mutex> lock(mu_);
+  auto ready = [&] {
+    auto it = last_seq_.find(job_id);
+    return it != last_seq_.end() && it->second > after_sequence;
+  };
+  while (!ready()) {
+    const absl::Duration left = deadline - absl::Now();
+    if (left <= absl::ZeroDuration()) return false;
+    event_cv_.wait_for(lock, absl::ToChronoNanoseconds(left));
+  }
+  return true;
+}
+
+void JobManager::Worker() {
+  for (;;) {
+    std::string id;
+    {
+      std::unique_lock<std::mutex> lock(mu_);
+      work_cv_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+      if (stopping_) return;
+      id = queue_.front();
+      queue_.pop_front();
+    }
+    RunOne(id);
+  }
+}
+
+void JobManager::RunOne(const std::string& job_id) {
+  auto run = std::make_shared<Running>();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto j = store_->GetJob(job_id);
+    if (!j.ok()) {
+      std::fprintf(stderr, "tetflow-server: job %s: cannot start: %s\n", job_id.c_str(),
+                   j.status().ToString().c_str());
+      return;
+    }
+    run->job = *std::move(j);
+    if (run->job.job.state() != v1::QUEUED) return;  // cancelled meanwhile
+    if (absl::Status s = TransitionLocked(run->job, v1::RUNNING, "started", absl::OkStatus()); !s.ok()) {
+      std::fprintf(stderr, "tetflow-server: job %s: cannot start: %s\n", job_id.c_str(),
+                   s.ToString().c_str());
+      return;
+    }
+    if (options_.time_limit_seconds > 0)
+      run->deadline = absl::Now() + absl::Seconds(options_.time_limit_seconds);
+    running_[job_id] = run;
+  }
+
+  auto cancelled = [run] {
+    if (run->stop.load() != int(Stop::kNone)) return true;
+    if (absl::Now() > run->deadline) {
+      int expected = int(Stop::kNone);
+      run->stop.compare_exchange_strong(expected, int(Stop::kTimeLimit));
+      return true;
+    }
+    return false;
+  };
+  const int attempt = run->job.job.attempts();
+  auto on_step = [this, run, attempt](const v1::StepEvent& step) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (run->stop.load() == int(Stop::kDelete)) return;
+    run->job.job.set_current_step(step.step());
+    run->job.job.set_current_iteration(step.iteration());
+    if (step.step() == "input") *run->job.job.mutable_initial_stats() = step.stats();
+    v1::JobEvent ev;
+    *ev.mutable_step() = step;
+    ev.mutable_step()->set_attempt(attempt);
+    if (absl::Status s = AppendLocked(run->job, std::move(ev)); !s.ok())
+      std::fprintf(stderr, "tetflow-server: job %s: storing step event: %s\n",
+                   run->job.job.job_id().c_str(), s.ToString().c_str());
+  };
+
+  v1::Job work;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    work = run->job.job;
+  }
+  std::string result;
+  absl::Status status = runner_(work, on_step, cancelled, &result);
+  const Stop stop = Stop(run->stop.load());
+  if (status.ok() && stop != Stop::kDelete) {
+    if (absl::Status s = store_->PutBlob(job_id, "result", result); !s.ok()) status = s;
+  }
+  result.clear();
+  result.shrink_to_fit();
+
+  std::lock_guard<std::mutex> lock(mu_);
+  running_.erase(job_id);
+  idle_cv_.notify_all();
+  if (stop == Stop::kDelete) {
+    store_->DeleteJob(job_id).IgnoreError();  // a result written meanwhile
+    return;
+  }
+  StoredJob& j = run->job;
+  if (work.has_initial_stats()) *j.job.mutable_initial_stats() = work.initial_stats();
+  absl::Status s;
+  if (status.ok()) {
+    if (work.has_final_stats()) *j.job.mutable_final_stats() = work.final_stats();
+    s = TransitionLocked(j, v1::SUCCEEDED, "finished", absl::OkStatus());
+  } else if (stop == Stop::kShutdown) {
+    s = TransitionLocked(j, v1::QUEUED, "server shutdown: re-queued", absl::OkStatus());
+  } else if (stop == Stop::kCancel) {
+    s = TransitionLocked(j, v1::CANCELLED, "cancelled while running",
+                         absl::CancelledError("cancelled by client"));
+  } else if (stop == Stop::kTimeLimit) {
+    s = TransitionLocked(j, v1::FAILED, "time limit",
+                         absl::DeadlineExceededError(absl::StrFormat(
+                             "job time limit of %gs exceeded", options_.time_limit_seconds)));
+  } else {
+    s = TransitionLocked(j, v1::FAILED, "engine error", status);
+  }
+  if (!s.ok())
+    std::fprintf(stderr, "tetflow-server: job %s: storing outcome: %s\n", job_id.c_str(),
+                 s.ToString().c_str());
+}
+
+void JobManager::Shutdown(absl::Duration grace) {
+  {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (joined_) return;
+    stopping_ = true;
+    work_cv_.notify_all();
+    event_cv_.notify_all();
+    const absl::Time until = absl::Now() + grace;
+    while (!running_.empty()) {
+      const absl::Duration left = until - absl::Now();
+      if (left <= absl::ZeroDuration()) break;
+      idle_cv_.wait_for(lock, absl::ToChronoNanoseconds(left));
+    }
+    for (auto& [id, r] : running_) {
+      int expected = int(Stop::kNone);
+      r->stop.compare_exchange_strong(expected, int(Stop::kShutdown));
+    }
+    joined_ = true;
+  }
+  for (std::thread& t : workers_) t.join();
+  workers_.clear();
+}
+
+int JobManager::queued() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return int(queue_.size());
+}
+
+int JobManager::running() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return int(running_.size());
+}
+
+}  // namespace tetflow::server

@@ -1,0 +1,114 @@
+// The job manager: a bounded queue, a fixed number of worker threads (the concurrent jobs),
+// per-job time limit and cancellation, and the event log of every job. Independent of gRPC:
+// the service threads call it; the workers call the runner (production: the engine).
+#pragma once
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "server/job_store.h"
+#include "tetflow/v1/tetflow.pb.h"
+
+namespace tetflow::server {
+
+using StepSink = std::function<void(const v1::StepEvent&)>;
+using CancelledFn = std::function<bool()>;
+// Runs one job: reads its input, improves it, and returns the result blob in *result. May fill
+// job.initial_stats / job.final_stats. Must poll `cancelled` at least once a second and return
+// absl::CancelledError soon after it turns true.
+using JobRunner = std::function<absl::Status(v1::Job& job, const StepSink& on_step,
+                                             const CancelledFn& cancelled, std::string* result)>;
+
+struct JobManagerOptions {
+  int max_running = 1;           // jobs run at the same time (worker threads)
+  int max_queued = 64;           // QUEUED jobs accepted before RESOURCE_EXHAUSTED
+  double time_limit_seconds = 0; // per run; 0 = none; over it the job FAILS (DEADLINE_EXCEEDED)
+  // At Start(), jobs found RUNNING (the previous process died) are re-queued; when false they
+  // are marked FAILED with reason "interrupted".
+  bool requeue_interrupted = true;
+  bool log = true;               // one stderr line per transition
+};
+
+bool IsTerminal(v1::JobState s);
+
+class JobManager {
+ public:
+  JobManager(JobStore* store, JobRunner runner, JobManagerOptions options);
+  ~JobManager();  // Shutdown(0) when still running
+  JobManager(const JobManager&) = delete;
+  JobManager& operator=(const JobManager&) = delete;
+
+  // Recovers unfinished jobs from the store and starts the workers.
+  absl::Status Start();
+
+  // RESOURCE_EXHAUSTED when the queue is full, UNAVAILABLE when shutting down.
+  absl::Status CheckAccepting() const;
+  // `job` has job_id, request_id, options, input fields set and its input blob stored.
+  // Stores it as QUEUED and queues it. With a request_id already used by this owner, returns
+  // the existing job and *created = false.
+  absl::StatusOr<StoredJob> Submit(StoredJob job, bool* created);
+  // Cancels a queued job at once, a running one through the runner's cancellation check
+  // (the returned record is then still RUNNING). A terminal job is returned unchanged.
+  absl::StatusOr<StoredJob> Cancel(const std::string& job_id);
+  // Cancels when needed and removes the job and its data.
+  absl::Status Delete(const std::string& job_id);
+  // Blocks until the job has an event with sequence > after_sequence or `deadline` passes. Returns true when there may be new events.
+  bool WaitForEvent(const std::string& job_id, int64_t after_sequence, absl::Time deadline);
+
+  // Stops accepting and starting jobs; lets running jobs finish for up to `grace`, then
+  // interrupts them: they are stored QUEUED again (re-run at the next start). Joins workers.
+  void Shutdown(absl::Duration grace);
+  bool stopping() const { return stopping_.load(); }
+
+  int queued() const;
+  int running() const;
+  JobStore* store() const { return store_; }
+  const JobManagerOptions& options() const { return options_; }
+
+ private:
+  enum class Stop : int { kNone = 0, kCancel, kDelete, kTimeLimit, kShutdown };
+  struct Running {
+    StoredJob job;
+    std::atomic<int> stop{0};
+    absl::Time deadline = absl::InfiniteFuture();
+  };
+
+  void Worker();
+  void RunOne(const std::string& job_id);
+  // Appends a state-change (or step) event and stores `job` with it; updates the in-memory
+  // sequence map and wakes watchers. Called with mu_ held.
+  absl::Status AppendLocked(StoredJob& job, v1::JobEvent event);
+  absl::Status TransitionLocked(StoredJob& job, v1::JobState to, const std::string& reason,
+                                absl::Status error);
+  void Log(const v1::Job& job, v1::JobState from, const std::string& what) const;
+
+  JobStore* const store_;
+  const JobRunner runner_;
+  const JobManagerOptions options_;
+
+  mutable std::mutex mu_;
+  std::condition_variable work_cv_;   // queue or stopping changed
+  std::condition_variable event_cv_;  // an event was appended / a job ended
+  std::condition_variable idle_cv_;   // a running job finished
+  std::deque<std::string> queue_;
+  std::map<std::string, std::shared_ptr<Running>> running_;
+  std::map<std::string, int64_t> last_seq_;  // non-terminal jobs: latest event sequence
+  std::vector<std::thread> workers_;
+  std::atomic<bool> stopping_{false};
+  bool started_ = false;
+  bool joined_ = false;
+};
+
+}  // namespace tetflow::server

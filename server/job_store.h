@@ -1,0 +1,63 @@
+// The durable record of jobs: their metadata, their event logs and their meshes. Behind an
+// interface so that a store shared by several servers can replace the embedded one later.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "tetflow/v1/tetflow.pb.h"
+
+namespace tetflow::server {
+
+// A job as stored: the public record plus what clients never see.
+struct StoredJob {
+  v1::Job job;
+  std::string owner;  // tenant that submitted it ("" when auth is off)
+};
+
+struct JobPage {
+  std::vector<StoredJob> jobs;
+  std::string next_page_token;  // empty on the last page
+};
+
+class JobStore {
+ public:
+  virtual ~JobStore() = default;
+
+  // Inserts a new job. If `job.request_id` is non-empty and (owner, request_id) already exists,
+  // nothing is written and the existing job is returned with *created = false.
+  virtual absl::StatusOr<StoredJob> CreateJob(const StoredJob& job, bool* created) = 0;
+  virtual absl::StatusOr<StoredJob> GetJob(const std::string& job_id) = 0;
+  // The job this owner submitted with `request_id`, or NotFound.
+  virtual absl::StatusOr<StoredJob> FindByRequestId(const std::string& owner,
+                                                    const std::string& request_id) = 0;
+  // Replaces the job's record (matched by job_id).
+  virtual absl::Status UpdateJob(const StoredJob& job) = 0;
+  // Appends `event` (its sequence must be job.last_sequence + 1) and, in the same transaction,
+  // writes `job` when given. Atomic: either both are stored or neither.
+  virtual absl::Status AppendEvent(const v1::JobEvent& event, const StoredJob* job) = 0;
+  // Events of a job with sequence > after_sequence, ascending, at most `limit`.
+  virtual absl::StatusOr<std::vector<v1::JobEvent>> ReadEvents(const std::string& job_id,
+                                                                int64_t after_sequence,
+                                                                int limit) = 0;
+  // Jobs of `owner` (all owners when owner is nullopt), in submission order, filtered by state
+  // (empty = all).
+  virtual absl::StatusOr<JobPage> ListJobs(const std::optional<std::string>& owner,
+                                           const std::vector<v1::JobState>& states,
+                                           const std::string& page_token, int page_size) = 0;
+  // Removes the job, its events and its blobs.
+  virtual absl::Status DeleteJob(const std::string& job_id) = 0;
+
+  // Blobs (meshes) by job and name ("input", "result"). Written atomically (temporary file,
+  // fsync, rename): a reader never sees half a blob.
+  virtual absl::Status PutBlob(const std::string& job_id, const std::string& name,
+                               const std::string& data) = 0;
+  virtual absl::StatusOr<std::string> GetBlob(const std::string& job_id,
+                                              const std::string& name) = 0;
+};
+
+}  // namespace tetflow::server

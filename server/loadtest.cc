@@ -1,0 +1,200 @@
+// tetflow-loadtest: N concurrent small jobs with M watchers each against an in-process server
+// on loopback (or --target ADDR). Checks that every watcher got every event (dense sequence,
+// ending in SUCCEEDED) and prints throughput, latency and memory figures. Not a test: a command.
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/strings/str_cat.h"
+#include <grpcpp/grpcpp.h>
+
+#include "server/mesh_convert.h"
+#include "server/server.h"
+#include <numeric>
+#include <cstring>
+#include <cstdlib>
+
+ABSL_FLAG(int, jobs, 32, "concurrent jobs per round");
+ABSL_FLAG(int, watchers, 8, "watchers per job");
+ABSL_FLAG(int, rounds, 3, "rounds (memory is sampled after each)");
+ABSL_FLAG(int, grid, 3, "each job's mesh: CubeGrid(n), 6 n^3 tets");
+ABSL_FLAG(int, max_running, 2, "server: concurrent jobs");
+ABSL_FLAG(std::string, target, "", "existing server to load (default: start one in-process)");
+ABSL_FLAG(std::string, iterations, "1", "engine outer_iterations per job");
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using tetflow::v1::Tetflow;
+namespace v1 = tetflow::v1;
+
+long RssKb(const char* key) {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(key, 0) == 0) return std::stol(line.substr(std::strlen(key)));
+  return -1;
+}
+
+double Pct(std::vector<double> v, double p) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, size_t(p * (v.size() - 1) + 0.5))];
+}
+
+// n^3 unit cubes, 6 tets each (Kuhn), two labels in alternating slabs.
+tetflow::SegmentedMesh Grid(int n) {
+  tetflow::SegmentedMesh m;
+  auto id = [n](int i, int j, int k) { return (k * (n + 1) + j) * (n + 1) + i; };
+  for (int k = 0; k <= n; ++k)
+    for (int j = 0; j <= n; ++j)
+      for (int i = 0; i <= n; ++i) m.points.emplace_back(i, j, k);
+  const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i)
+        for (const auto& p : perms) {
+          int c[3] = {i, j, k};
+          tetflow::Tet t;
+          t[0] = id(c[0], c[1], c[2]);
+          for (int s = 0; s < 3; ++s) {
+            c[p[s]] += 1;
+            t[s + 1] = id(c[0], c[1], c[2]);
+          }
+          const auto &a = m.points[t[0]], &b = m.points[t[1]], &cc = m.points[t[2]], &d = m.points[t[3]];
+          if ((b - a).dot((cc - a).cross(d - a)) < 0) std::swap(t[2], t[3]);
+          m.tets.push_back(t);
+          m.labels.push_back(i % 2 ? 1 : 2);
+        }
+  return m;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  absl::ParseCommandLine(argc, argv);
+  const int n_jobs = absl::GetFlag(FLAGS_jobs), n_watch = absl::GetFlag(FLAGS_watchers);
+  std::unique_ptr<tetflow::server::TetflowServer> server;
+  std::string address = absl::GetFlag(FLAGS_target);
+  char tmpl[] = "/tmp/tetflow-loadtest-XXXXXX";
+  const std::string data = mkdtemp(tmpl) ? std::string(tmpl) : std::string("/tmp/tetflow-loadtest");
+  if (address.empty()) {
+    tetflow::server::ServerConfig c;
+    c.listen = "127.0.0.1:0";
+    c.data_dir = data;
+    c.jobs.max_running = absl::GetFlag(FLAGS_max_running);
+    c.jobs.max_queued = std::max(64, n_jobs * 2);
+    c.jobs.log = false;
+    auto s = tetflow::server::StartWithEngine(c);
+    if (!s.ok()) {
+      std::fprintf(stderr, "tetflow-loadtest: %s\n", s.status().ToString().c_str());
+      return 1;
+    }
+    server = *std::move(s);
+    address = server->address();
+  }
+  grpc::ChannelArguments ca;
+  ca.SetMaxReceiveMessageSize(16 << 20);
+  auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), ca);
+  auto stub = Tetflow::NewStub(channel);
+  const tetflow::SegmentedMesh mesh = Grid(absl::GetFlag(FLAGS_grid));
+  std::vector<v1::MeshChunk> chunks;
+  tetflow::server::ForEachArrayChunk(mesh, 256 << 10, [&](const v1::MeshChunk& c) {
+    chunks.push_back(c);
+    return true;
+  });
+  std::printf("tetflow-loadtest: %s, %d jobs x %d watchers, %d rounds, %zu tets per job\n",
+              address.c_str(), n_jobs, n_watch, absl::GetFlag(FLAGS_rounds), mesh.tets.size());
+  const long rss0 = RssKb("VmRSS:");
+  bool all_ok = true;
+  for (int round = 1; round <= absl::GetFlag(FLAGS_rounds); ++round) {
+    std::mutex mu;
+    std::vector<double> submit_ms, job_s, first_event_ms;
+    std::atomic<int64_t> events{0};
+    std::atomic<int> bad_watchers{0}, failed_jobs{0};
+    const auto t0 = Clock::now();
+    std::vector<std::thread> threads;
+    for (int j = 0; j < n_jobs; ++j) {
+      threads.emplace_back([&, j] {
+        const auto s0 = Clock::now();
+        grpc::ClientContext ctx;
+        v1::Job job;
+        auto w = stub->SubmitJob(&ctx, &job);
+        v1::SubmitJobRequest r;
+        r.mutable_header()->set_request_id(absl::StrCat("load-", round, "-", j, "-", data));
+        (*r.mutable_header()->mutable_options())["outer_iterations"] = absl::GetFlag(FLAGS_iterations);
+        (*r.mutable_header()->mutable_options())["threads"] = "1";
+        w->Write(r);
+        for (const auto& c : chunks) {
+          *r.mutable_chunk() = c;
+          w->Write(r);
+        }
+        w->WritesDone();
+        grpc::Status st = w->Finish();
+        const double sub = std::chrono::duration<double, std::milli>(Clock::now() - s0).count();
+        if (!st.ok()) {
+          std::fprintf(stderr, "submit %d: %s\n", j, st.error_message().c_str());
+          ++failed_jobs;
+          return;
+        }
+        std::vector<std::thread> ws;
+        std::vector<int64_t> counts(n_watch, 0);
+        for (int k = 0; k < n_watch; ++k) {
+          ws.emplace_back([&, k] {
+            grpc::ClientContext wc;
+            v1::WatchJobRequest req;
+            req.set_job_id(job.job_id());
+            auto rd = stub->WatchJob(&wc, req);
+            v1::JobEvent e;
+            int64_t expect = 1;
+            bool dense = true, terminal_ok = false;
+            while (rd->Read(&e)) {
+              if (expect == 1 && k == 0) {
+                std::lock_guard<std::mutex> l(mu);
+                first_event_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s0).count());
+              }
+              dense &= e.sequence() == expect++;
+              terminal_ok = e.has_state_change() && e.state_change().state() == v1::SUCCEEDED;
+            }
+            grpc::Status ws_st = rd->Finish();
+            counts[k] = expect - 1;
+            if (!ws_st.ok() || !dense || !terminal_ok) ++bad_watchers;
+          });
+        }
+        for (auto& t : ws) t.join();
+        events += std::accumulate(counts.begin(), counts.end(), int64_t(0));
+        if (std::count(counts.begin(), counts.end(), counts[0]) != n_watch) ++bad_watchers;
+        std::lock_guard<std::mutex> l(mu);
+        submit_ms.push_back(sub);
+        job_s.push_back(std::chrono::duration<double>(Clock::now() - s0).count());
+      });
+    }
+    for (auto& t : threads) t.join();
+    const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+    std::printf(
+        "round %d: %d jobs in %.2f s = %.2f jobs/s; events delivered %lld (%.0f/s); "
+        "submit ms p50 %.1f p99 %.1f; first event ms p50 %.1f; job s p50 %.2f p99 %.2f max %.2f; "
+        "bad watchers %d, failed jobs %d; RSS %ld kB (peak %ld kB)\n",
+        round, n_jobs, wall, n_jobs / wall, (long long)events.load(), events.load() / wall,
+        Pct(submit_ms, 0.5), Pct(submit_ms, 0.99), Pct(first_event_ms, 0.5), Pct(job_s, 0.5),
+        Pct(job_s, 0.99), Pct(job_s, 1.0), bad_watchers.load(), failed_jobs.load(), RssKb("VmRSS:"),
+        RssKb("VmHWM:"));
+    std::fflush(stdout);
+    all_ok &= bad_watchers == 0 && failed_jobs == 0;
+  }
+  std::printf("RSS start %ld kB, end %ld kB; %s\n", rss0, RssKb("VmRSS:"),
+              all_ok ? "every watcher received every event" : "SOME EVENTS OR JOBS WERE LOST");
+  if (server) server->Shutdown(absl::ZeroDuration());
+  server.reset();
+  if (absl::GetFlag(FLAGS_target).empty()) std::filesystem::remove_all(data);
+  return all_ok ? 0 : 1;
+}

@@ -1,0 +1,78 @@
+// tetflow-server: the gRPC job server. See server/README.md.
+#include <pthread.h>
+#include <signal.h>
+
+#include <cstdio>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "server/server.h"
+
+ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
+          "HOST:PORT to listen on (loopback by default; 0.0.0.0:PORT for all interfaces; port 0 picks one)");
+ABSL_FLAG(std::string, data, "", "data directory: jobs.db (SQLite) and blobs/ (meshes); required");
+ABSL_FLAG(int, max_running, 1, "jobs run concurrently");
+ABSL_FLAG(int, max_queued, 64, "queued jobs accepted before SubmitJob answers RESOURCE_EXHAUSTED");
+ABSL_FLAG(double, job_time_limit, 0, "seconds a job may run before it FAILS with DEADLINE_EXCEEDED; 0 = no limit");
+ABSL_FLAG(int64_t, max_input_mb, 4096, "largest mesh accepted, MiB (arrays: 8 bytes/coordinate, 4/id)");
+ABSL_FLAG(std::string, on_interrupted, "requeue",
+          "jobs found RUNNING at start (the last process died): requeue | fail");
+ABSL_FLAG(double, grace, 30, "seconds running jobs get to finish on SIGTERM/SIGINT before they are re-queued");
+ABSL_FLAG(std::string, tls_cert, "", "PEM certificate chain file (TLS on when set, with --tls_key)");
+ABSL_FLAG(std::string, tls_key, "", "PEM private key file");
+ABSL_FLAG(std::string, tokens, "",
+          "bearer token file, lines 'TOKEN [TENANT]'; when set every call but health needs "
+          "'authorization: Bearer TOKEN'");
+ABSL_FLAG(bool, quiet, false, "no per-job transition lines on stderr");
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage("tetflow-server --data DIR [--listen HOST:PORT] [options]");
+  absl::ParseCommandLine(argc, argv);
+
+  // Block the stop signals in every thread (they inherit the mask); this thread waits for them.
+  sigset_t stop;
+  sigemptyset(&stop);
+  sigaddset(&stop, SIGTERM);
+  sigaddset(&stop, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+
+  tetflow::server::ServerConfig c;
+  c.listen = absl::GetFlag(FLAGS_listen);
+  c.data_dir = absl::GetFlag(FLAGS_data);
+  c.jobs.max_running = absl::GetFlag(FLAGS_max_running);
+  c.jobs.max_queued = absl::GetFlag(FLAGS_max_queued);
+  c.jobs.time_limit_seconds = absl::GetFlag(FLAGS_job_time_limit);
+  c.jobs.log = !absl::GetFlag(FLAGS_quiet);
+  c.max_input_bytes = absl::GetFlag(FLAGS_max_input_mb) << 20;
+  c.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
+  c.tls_key_file = absl::GetFlag(FLAGS_tls_key);
+  c.tokens_file = absl::GetFlag(FLAGS_tokens);
+  const std::string oi = absl::GetFlag(FLAGS_on_interrupted);
+  if (oi != "requeue" && oi != "fail") {
+    std::fprintf(stderr, "tetflow-server: --on_interrupted must be requeue or fail, not '%s'\n", oi.c_str());
+    return 2;
+  }
+  c.jobs.requeue_interrupted = oi == "requeue";
+  if (c.jobs.max_running < 1 || c.jobs.max_queued < 1) {
+    std::fprintf(stderr, "tetflow-server: --max_running and --max_queued must be >= 1\n");
+    return 2;
+  }
+
+  auto server = tetflow::server::StartWithEngine(c);
+  if (!server.ok()) {
+    std::fprintf(stderr, "tetflow-server: %s\n", server.status().ToString().c_str());
+    return 1;
+  }
+  // The test harness and scripts read this line to learn the port.
+  std::printf("listening on %s\n", (*server)->address().c_str());
+  std::fflush(stdout);
+
+  int sig = 0;
+  sigwait(&stop, &sig);
+  std::fprintf(stderr, "tetflow-server: got %s\n", sig == SIGTERM ? "SIGTERM" : "SIGINT");
+  (*server)->Shutdown(absl::Seconds(absl::GetFlag(FLAGS_grace)));
+  server->reset();
+  return 0;
+}

@@ -1,0 +1,112 @@
+#include "server/server.h"
+
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/match.h"
+#include "server/sqlite_job_store.h"
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server_builder.h>
+
+namespace tetflow::server {
+namespace {
+
+absl::StatusOr<std::string> ReadFile(const std::string& path, const char* what) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot open ", what));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+constexpr char kServiceName[] = "tetflow.v1.Tetflow";
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const ServerConfig& config,
+                                                                    const RunnerFactory& make_runner) {
+  if (config.data_dir.empty()) return absl::InvalidArgumentError("--data DIR is required");
+  std::unique_ptr<TetflowServer> s(new TetflowServer());
+  s->config_ = config;
+  if (!config.tokens_file.empty()) {
+    auto a = TokenAuth::FromFile(config.tokens_file);
+    if (!a.ok()) return a.status();
+    s->auth_ = *std::move(a);
+  } else {
+    s->auth_ = config.auth;
+  }
+  std::shared_ptr<grpc::ServerCredentials> creds = grpc::InsecureServerCredentials();
+  if (!config.tls_cert_file.empty() || !config.tls_key_file.empty()) {
+    if (config.tls_cert_file.empty() || config.tls_key_file.empty())
+      return absl::InvalidArgumentError("TLS needs both --tls_cert and --tls_key");
+    auto cert = ReadFile(config.tls_cert_file, "TLS certificate");
+    if (!cert.ok()) return cert.status();
+    auto key = ReadFile(config.tls_key_file, "TLS key");
+    if (!key.ok()) return key.status();
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({*key, *cert});
+    creds = grpc::SslServerCredentials(ssl);
+  }
+
+  auto store = SqliteJobStore::Open(config.data_dir);
+  if (!store.ok()) return store.status();
+  s->store_ = *std::move(store);
+  s->jobs_ = std::make_unique<JobManager>(s->store_.get(), make_runner(s->store_.get()), config.jobs);
+  if (absl::Status st = s->jobs_->Start(); !st.ok()) return st;
+  ServiceLimits limits;
+  limits.max_input_bytes = config.max_input_bytes;
+  s->service_ = std::make_unique<TetflowService>(s->jobs_.get(), &s->auth_, limits);
+
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(config.listen, creds, &s->port_);
+  builder.RegisterService(s->service_.get());
+  // Submit messages are chunked, so the default 4 MiB limit is enough; allow a little slack.
+  builder.SetMaxReceiveMessageSize(16 << 20);
+  s->server_ = builder.BuildAndStart();
+  if (!s->server_ || s->port_ == 0) {
+    s->jobs_->Shutdown(absl::ZeroDuration());
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", config.listen));
+  }
+  auto* health = s->server_->GetHealthCheckService();
+  health->SetServingStatus("", true);
+  health->SetServingStatus(kServiceName, true);
+  std::fprintf(stderr, "tetflow-server: listening on %s (port %d), data %s, %d running / %d queued max%s%s\n",
+               config.listen.c_str(), s->port_, config.data_dir.c_str(), config.jobs.max_running,
+               config.jobs.max_queued, s->auth_.enabled() ? ", token auth" : "",
+               config.tls_cert_file.empty() ? "" : ", TLS");
+  return s;
+}
+
+std::string TetflowServer::address() const {
+  std::string host = config_.listen.substr(0, config_.listen.rfind(':'));
+  if (host.empty() || host == "0.0.0.0" || host == "[::]") host = "127.0.0.1";
+  return absl::StrCat(host, ":", port_);
+}
+
+void TetflowServer::Shutdown(absl::Duration grace) {
+  if (shut_down_) return;
+  shut_down_ = true;
+  if (auto* health = server_->GetHealthCheckService()) {
+    health->SetServingStatus("", false);
+    health->SetServingStatus(kServiceName, false);
+  }
+  std::fprintf(stderr, "tetflow-server: shutting down (%d running, %d queued; grace %s)\n",
+               jobs_->running(), jobs_->queued(), absl::FormatDuration(grace).c_str());
+  jobs_->Shutdown(grace);
+  service_->Close();
+  server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  server_->Wait();
+  std::fprintf(stderr, "tetflow-server: stopped\n");
+}
+
+TetflowServer::~TetflowServer() {
+  if (server_) Shutdown(absl::ZeroDuration());
+}
+
+}  // namespace tetflow::server

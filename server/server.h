@@ -1,0 +1,62 @@
+// The whole server in one object, for main() and for tests (in-process on "127.0.0.1:0").
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "absl/status/statusor.h"
+#include "absl/time/time.h"
+#include "server/auth.h"
+#include "server/job_manager.h"
+#include "server/job_store.h"
+#include "server/tetflow_service.h"
+#include <grpcpp/server.h>
+
+namespace tetflow::server {
+
+struct ServerConfig {
+  std::string listen = "127.0.0.1:50051";  // HOST:PORT; port 0 picks a free one
+  std::string data_dir;                    // required: the store lives here
+  JobManagerOptions jobs;
+  int64_t max_input_bytes = int64_t(4) << 30;
+  std::string tls_cert_file, tls_key_file;  // both or neither
+  std::string tokens_file;                  // empty = no authentication
+  TokenAuth auth;                           // used when tokens_file is empty (tests)
+};
+
+class TetflowServer {
+ public:
+  // Opens the store, recovers unfinished jobs, starts workers and the gRPC server. `runner`
+  // runs one job; production passes MakeEngineRunner(store) via StartWithEngine().
+  using RunnerFactory = std::function<JobRunner(JobStore*)>;
+  static absl::StatusOr<std::unique_ptr<TetflowServer>> Start(const ServerConfig& config,
+                                                              const RunnerFactory& make_runner);
+  ~TetflowServer();
+
+  int port() const { return port_; }
+  // "127.0.0.1:PORT" style address to dial.
+  std::string address() const;
+  JobManager& jobs() { return *jobs_; }
+  JobStore& store() { return *store_; }
+
+  // Graceful stop: health NOT_SERVING, no new jobs, running jobs get up to `grace` to finish
+  // (then they are interrupted and stored QUEUED again), then the gRPC server stops.
+  void Shutdown(absl::Duration grace);
+
+ private:
+  TetflowServer() = default;
+  ServerConfig config_;
+  std::unique_ptr<JobStore> store_;
+  std::unique_ptr<JobManager> jobs_;
+  TokenAuth auth_;
+  std::unique_ptr<TetflowService> service_;
+  std::unique_ptr<grpc::Server> server_;
+  int port_ = 0;
+  bool shut_down_ = false;
+};
+
+// The production runner: input blob -> pipeline::Improve -> result blob.
+JobRunner MakeEngineRunner(JobStore* store);
+absl::StatusOr<std::unique_ptr<TetflowServer>> StartWithEngine(const ServerConfig& config);
+
+}  // namespace tetflow::server

@@ -1,0 +1,345 @@
+#include "server/sqlite_job_store.h"
+
+#include <fcntl.h>
+#include <sqlite3.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+
+namespace tetflow::server {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A prepared statement freed on scope exit.
+class Stmt {
+ public:
+  Stmt(sqlite3* db, const char* sql) : db_(db) {
+    rc_ = sqlite3_prepare_v2(db, sql, -1, &s_, nullptr);
+  }
+  ~Stmt() { sqlite3_finalize(s_); }
+  Stmt(const Stmt&) = delete;
+  Stmt& operator=(const Stmt&) = delete;
+  bool ok() const { return rc_ == SQLITE_OK; }
+  sqlite3_stmt* get() { return s_; }
+  void Text(int i, const std::string& v) { sqlite3_bind_text(s_, i, v.data(), int(v.size()), SQLITE_TRANSIENT); }
+  void Blob(int i, const std::string& v) { sqlite3_bind_blob(s_, i, v.data(), int(v.size()), SQLITE_TRANSIENT); }
+  void Int(int i, int64_t v) { sqlite3_bind_int64(s_, i, v); }
+  int Step() { return sqlite3_step(s_); }
+  std::string ColBlob(int c) {
+    const void* p = sqlite3_column_blob(s_, c);
+    return std::string(static_cast<const char*>(p), size_t(sqlite3_column_bytes(s_, c)));
+  }
+  std::string ColText(int c) {
+    const unsigned char* p = sqlite3_column_text(s_, c);
+    return p ? std::string(reinterpret_cast<const char*>(p), size_t(sqlite3_column_bytes(s_, c))) : "";
+  }
+  int64_t ColInt(int c) { return sqlite3_column_int64(s_, c); }
+  absl::Status Error(const char* what) const {
+    return absl::InternalError(absl::StrCat("job store: ", what, ": ", sqlite3_errmsg(db_)));
+  }
+
+ private:
+  sqlite3* db_;
+  sqlite3_stmt* s_ = nullptr;
+  int rc_;
+};
+
+absl::StatusOr<StoredJob> RowToJob(Stmt& st, int owner_col, int data_col) {
+  StoredJob j;
+  j.owner = st.ColText(owner_col);
+  const std::string data = st.ColBlob(data_col);
+  if (!j.job.ParseFromString(data)) return absl::DataLossError("job store: unreadable job record");
+  return j;
+}
+
+bool SafeName(const std::string& s) {
+  if (s.empty() || s.size() > 128) return false;
+  for (char c : s)
+    if (!(isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) return false;
+  return true;
+}
+
+absl::Status FsyncPath(const std::string& path, bool directory) {
+  int fd = ::open(path.c_str(), directory ? O_RDONLY | O_DIRECTORY : O_RDONLY);
+  if (fd < 0) return absl::InternalError(absl::StrCat(path, ": open: ", std::strerror(errno)));
+  int rc = ::fsync(fd);
+  ::close(fd);
+  if (rc != 0) return absl::InternalError(absl::StrCat(path, ": fsync: ", std::strerror(errno)));
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::StatusOr<std::unique_ptr<SqliteJobStore>> SqliteJobStore::Open(const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(fs::path(dir) / "blobs", ec);
+  if (ec) return absl::InternalError(absl::StrCat(dir, ": cannot create data directory: ", ec.message()));
+  const std::string path = (fs::path(dir) / "jobs.db").string();
+  sqlite3* db = nullptr;
+  if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
+                      nullptr) != SQLITE_OK) {
+    std::string msg = db ? sqlite3_errmsg(db) : "out of memory";
+    sqlite3_close(db);
+    return absl::InternalError(absl::StrCat(path, ": cannot open: ", msg));
+  }
+  std::unique_ptr<SqliteJobStore> s(new SqliteJobStore(dir, db));
+  sqlite3_busy_timeout(db, 5000);
+  // WAL + synchronous=NORMAL: a committed transaction survives a process crash (kill -9);
+  // FULL would also survive power loss at the price of an fsync per event.
+  for (const char* sql : {
+           "PRAGMA journal_mode=WAL",
+           "PRAGMA synchronous=NORMAL",
+           "PRAGMA foreign_keys=ON",
+           "CREATE TABLE IF NOT EXISTS jobs ("
+           " seq INTEGER PRIMARY KEY AUTOINCREMENT,"
+           " job_id TEXT NOT NULL UNIQUE,"
+           " owner TEXT NOT NULL,"
+           " request_id TEXT NOT NULL,"
+           " state INTEGER NOT NULL,"
+           " data BLOB NOT NULL)",
+           "CREATE UNIQUE INDEX IF NOT EXISTS jobs_request ON jobs(owner, request_id)"
+           " WHERE request_id <> ''",
+           "CREATE INDEX IF NOT EXISTS jobs_owner_state ON jobs(owner, state, seq)",
+           "CREATE TABLE IF NOT EXISTS events ("
+           " job_id TEXT NOT NULL REFERENCES jobs(job_id) ON DELETE CASCADE,"
+           " seq INTEGER NOT NULL,"
+           " data BLOB NOT NULL,"
+           " PRIMARY KEY (job_id, seq)) WITHOUT ROWID",
+       }) {
+    if (absl::Status st = s->Exec(sql); !st.ok()) return st;
+  }
+  return s;
+}
+
+SqliteJobStore::~SqliteJobStore() { sqlite3_close(db_); }
+
+absl::Status SqliteJobStore::Exec(const char* sql) {
+  char* err = nullptr;
+  if (sqlite3_exec(db_, sql, nullptr, nullptr, &err) != SQLITE_OK) {
+    std::string msg = err ? err : "?";
+    sqlite3_free(err);
+    return absl::InternalError(absl::StrCat("job store: '", sql, "': ", msg));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<StoredJob> SqliteJobStore::CreateJob(const StoredJob& job, bool* created) {
+  std::lock_guard<std::mutex> lock(mu_);
+  *created = false;
+  if (!job.job.request_id().empty()) {
+    Stmt q(db_, "SELECT owner, data FROM jobs WHERE owner = ?1 AND request_id = ?2");
+    if (!q.ok()) return q.Error("prepare");
+    q.Text(1, job.owner);
+    q.Text(2, job.job.request_id());
+    if (q.Step() == SQLITE_ROW) return RowToJob(q, 0, 1);
+  }
+  Stmt ins(db_, "INSERT INTO jobs (job_id, owner, request_id, state, data) VALUES (?1,?2,?3,?4,?5)");
+  if (!ins.ok()) return ins.Error("prepare");
+  ins.Text(1, job.job.job_id());
+  ins.Text(2, job.owner);
+  ins.Text(3, job.job.request_id());
+  ins.Int(4, job.job.state());
+  ins.Blob(5, job.job.SerializeAsString());
+  if (ins.Step() != SQLITE_DONE) return ins.Error("insert job");
+  *created = true;
+  return job;
+}
+
+absl::StatusOr<StoredJob> SqliteJobStore::GetJob(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt q(db_, "SELECT owner, data FROM jobs WHERE job_id = ?1");
+  if (!q.ok()) return q.Error("prepare");
+  q.Text(1, job_id);
+  int rc = q.Step();
+  if (rc == SQLITE_ROW) return RowToJob(q, 0, 1);
+  if (rc == SQLITE_DONE) return absl::NotFoundError(absl::StrCat("job '", job_id, "' not found"));
+  return q.Error("get job");
+}
+
+absl::StatusOr<StoredJob> SqliteJobStore::FindByRequestId(const std::string& owner,
+                                                          const std::string& request_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt q(db_, "SELECT owner, data FROM jobs WHERE owner = ?1 AND request_id = ?2");
+  if (!q.ok()) return q.Error("prepare");
+  q.Text(1, owner);
+  q.Text(2, request_id);
+  int rc = q.Step();
+  if (rc == SQLITE_ROW) return RowToJob(q, 0, 1);
+  if (rc == SQLITE_DONE)
+    return absl::NotFoundError(absl::StrCat("no job with request_id '", request_id, "'"));
+  return q.Error("find job");
+}
+
+absl::Status SqliteJobStore::UpdateJobLocked(const StoredJob& job) {
+  Stmt up(db_, "UPDATE jobs SET state = ?2, data = ?3 WHERE job_id = ?1");
+  if (!up.ok()) return up.Error("prepare");
+  up.Text(1, job.job.job_id());
+  up.Int(2, job.job.state());
+  up.Blob(3, job.job.SerializeAsString());
+  if (up.Step() != SQLITE_DONE) return up.Error("update job");
+  if (sqlite3_changes(db_) != 1)
+    return absl::NotFoundError(absl::StrCat("job '", job.job.job_id(), "' not found (deleted?)"));
+  return absl::OkStatus();
+}
+
+absl::Status SqliteJobStore::UpdateJob(const StoredJob& job) {
+  std::lock_guard<std::mutex> lock(mu_);
+  return UpdateJobLocked(job);
+}
+
+absl::Status SqliteJobStore::AppendEvent(const v1::JobEvent& event, const StoredJob* job) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (absl::Status s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
+  auto fail = [&](absl::Status s) {
+    Exec("ROLLBACK").IgnoreError();
+    return s;
+  };
+  Stmt ins(db_, "INSERT INTO events (job_id, seq, data) VALUES (?1, ?2, ?3)");
+  if (!ins.ok()) return fail(ins.Error("prepare"));
+  ins.Text(1, event.job_id());
+  ins.Int(2, event.sequence());
+  ins.Blob(3, event.SerializeAsString());
+  if (ins.Step() != SQLITE_DONE) return fail(ins.Error("insert event"));
+  if (job != nullptr)
+    if (absl::Status s = UpdateJobLocked(*job); !s.ok()) return fail(s);
+  return Exec("COMMIT");
+}
+
+absl::StatusOr<std::vector<v1::JobEvent>> SqliteJobStore::ReadEvents(const std::string& job_id,
+                                                                      int64_t after_sequence,
+                                                                      int limit) {
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt q(db_, "SELECT data FROM events WHERE job_id = ?1 AND seq > ?2 ORDER BY seq LIMIT ?3");
+  if (!q.ok()) return q.Error("prepare");
+  q.Text(1, job_id);
+  q.Int(2, after_sequence);
+  q.Int(3, limit);
+  std::vector<v1::JobEvent> out;
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    v1::JobEvent e;
+    if (!e.ParseFromString(q.ColBlob(0))) return absl::DataLossError("job store: unreadable event");
+    out.push_back(std::move(e));
+  }
+  if (rc != SQLITE_DONE) return q.Error("read events");
+  return out;
+}
+
+absl::StatusOr<JobPage> SqliteJobStore::ListJobs(const std::optional<std::string>& owner,
+                                                 const std::vector<v1::JobState>& states,
+                                                 const std::string& page_token, int page_size) {
+  int64_t after = 0;
+  if (!page_token.empty() && (!absl::SimpleAtoi(page_token, &after) || after < 0))
+    return absl::InvalidArgumentError(absl::StrCat("bad page_token '", page_token, "'"));
+  std::string sql = "SELECT seq, owner, data FROM jobs WHERE seq > ?1";
+  if (owner) sql += " AND owner = ?2";
+  if (!states.empty()) {
+    std::vector<std::string> s;
+    for (v1::JobState st : states) s.push_back(absl::StrCat(int(st)));
+    sql += absl::StrCat(" AND state IN (", absl::StrJoin(s, ","), ")");
+  }
+  sql += " ORDER BY seq LIMIT ?3";
+  std::lock_guard<std::mutex> lock(mu_);
+  Stmt q(db_, sql.c_str());
+  if (!q.ok()) return q.Error("prepare");
+  q.Int(1, after);
+  if (owner) q.Text(2, *owner);
+  q.Int(3, page_size + 1);
+  JobPage page;
+  int64_t last = 0;
+  int rc;
+  while ((rc = q.Step()) == SQLITE_ROW) {
+    if (int(page.jobs.size()) == page_size) {
+      page.next_page_token = absl::StrCat(last);
+      break;
+    }
+    last = q.ColInt(0);
+    auto j = RowToJob(q, 1, 2);
+    if (!j.ok()) return j.status();
+    page.jobs.push_back(*std::move(j));
+  }
+  if (rc != SQLITE_DONE && rc != SQLITE_ROW) return q.Error("list jobs");
+  return page;
+}
+
+absl::Status SqliteJobStore::DeleteJob(const std::string& job_id) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (absl::Status s = Exec("BEGIN IMMEDIATE"); !s.ok()) return s;
+    Stmt de(db_, "DELETE FROM events WHERE job_id = ?1");
+    de.Text(1, job_id);
+    Stmt dj(db_, "DELETE FROM jobs WHERE job_id = ?1");
+    dj.Text(1, job_id);
+    if (!de.ok() || de.Step() != SQLITE_DONE || !dj.ok() || dj.Step() != SQLITE_DONE) {
+      absl::Status s = dj.Error("delete job");
+      Exec("ROLLBACK").IgnoreError();
+      return s;
+    }
+    if (absl::Status s = Exec("COMMIT"); !s.ok()) return s;
+  }
+  if (SafeName(job_id)) {
+    std::error_code ec;
+    fs::remove_all(fs::path(dir_) / "blobs" / job_id, ec);
+    if (ec) return absl::InternalError(absl::StrCat("job '", job_id, "': removing files: ", ec.message()));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> SqliteJobStore::BlobPath(const std::string& job_id,
+                                                     const std::string& name) const {
+  if (!SafeName(job_id) || !SafeName(name))
+    return absl::InvalidArgumentError(absl::StrCat("bad blob name '", job_id, "/", name, "'"));
+  return (fs::path(dir_) / "blobs" / job_id / name).string();
+}
+
+absl::Status SqliteJobStore::PutBlob(const std::string& job_id, const std::string& name,
+                                     const std::string& data) {
+  auto path = BlobPath(job_id, name);
+  if (!path.ok()) return path.status();
+  const fs::path dir = fs::path(*path).parent_path();
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return absl::InternalError(absl::StrCat(dir.string(), ": ", ec.message()));
+  const std::string tmp = *path + ".tmp";
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return absl::InternalError(absl::StrCat(tmp, ": open: ", std::strerror(errno)));
+  size_t off = 0;
+  while (off < data.size()) {
+    ssize_t n = ::write(fd, data.data() + off, data.size() - off);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const std::string msg = std::strerror(errno);
+      ::close(fd);
+      return absl::InternalError(absl::StrCat(tmp, ": write: ", msg));
+    }
+    off += size_t(n);
+  }
+  if (::fsync(fd) != 0 || ::close(fd) != 0)
+    return absl::InternalError(absl::StrCat(tmp, ": fsync/close: ", std::strerror(errno)));
+  if (::rename(tmp.c_str(), path->c_str()) != 0)
+    return absl::InternalError(absl::StrCat(*path, ": rename: ", std::strerror(errno)));
+  return FsyncPath(dir.string(), true);
+}
+
+absl::StatusOr<std::string> SqliteJobStore::GetBlob(const std::string& job_id,
+                                                    const std::string& name) {
+  auto path = BlobPath(job_id, name);
+  if (!path.ok()) return path.status();
+  std::ifstream in(*path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(*path, ": no such file"));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) return absl::DataLossError(absl::StrCat(*path, ": read error"));
+  return std::move(ss).str();
+}
+
+}  // namespace tetflow::server

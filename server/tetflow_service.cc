@@ -1,0 +1,302 @@
+#include "server/tetflow_service.h"
+
+#include <mutex>
+#include <random>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "core/io/mesh_io.h"
+#include "core/pipeline/options.h"
+#include "server/mesh_convert.h"
+
+namespace tetflow::server {
+namespace {
+
+std::string NewJobId() {
+  static std::mutex mu;
+  static std::mt19937_64 rng([] {
+    std::random_device rd;
+    return (uint64_t(rd()) << 32) ^ rd() ^ uint64_t(absl::ToUnixNanos(absl::Now()));
+  }());
+  std::lock_guard<std::mutex> lock(mu);
+  return absl::StrFormat("j%016x", rng());
+}
+
+constexpr int kReplayBatch = 256;
+
+}  // namespace
+
+grpc::Status ToGrpc(const absl::Status& s) {
+  if (s.ok()) return grpc::Status::OK;
+  return grpc::Status(static_cast<grpc::StatusCode>(s.code()), std::string(s.message()));
+}
+
+absl::StatusOr<StoredJob> TetflowService::Visible(const std::string& owner,
+                                                  const std::string& job_id) {
+  if (job_id.empty()) return absl::InvalidArgumentError("job_id is empty");
+  auto j = store_->GetJob(job_id);
+  if (!j.ok() || j->owner != owner) {
+    if (j.ok() || absl::IsNotFound(j.status()))
+      return absl::NotFoundError(absl::StrCat("job '", job_id, "' not found"));
+    return j.status();
+  }
+  return j;
+}
+
+grpc::Status TetflowService::SubmitJob(grpc::ServerContext* ctx,
+                                       grpc::ServerReader<v1::SubmitJobRequest>* reader,
+                                       v1::Job* response) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  v1::SubmitJobRequest msg;
+  if (!reader->Read(&msg)) return grpc::Status(grpc::INVALID_ARGUMENT, "empty submit stream: send a header first");
+  if (!msg.has_header())
+    return grpc::Status(grpc::INVALID_ARGUMENT, "the first SubmitJobRequest must carry the header");
+  const v1::SubmitHeader header = msg.header();
+
+  // Options first: cheap to check, and nothing is read when they are wrong.
+  ImproveOptions opts;
+  for (const auto& [name, value] : header.options())
+    if (absl::Status s = SetOption(opts, name, value); !s.ok())
+      return grpc::Status(grpc::INVALID_ARGUMENT, absl::StrCat("options: ", s.message()));
+  if (header.encoding() != v1::MESH_ENCODING_UNSPECIFIED && header.encoding() != v1::MESH_ENCODING_ARRAYS &&
+      header.encoding() != v1::MESH_ENCODING_FILE)
+    return grpc::Status(grpc::INVALID_ARGUMENT, absl::StrCat("header.encoding: unknown value ", header.encoding()));
+
+  if (!header.request_id().empty()) {  // a retry: the job exists already
+    auto existing = store_->FindByRequestId(*owner, header.request_id());
+    if (existing.ok()) {
+      *response = existing->job;
+      return grpc::Status::OK;
+    }
+    if (!absl::IsNotFound(existing.status())) return ToGrpc(existing.status());
+  }
+  if (absl::Status s = jobs_->CheckAccepting(); !s.ok()) return ToGrpc(s);
+  if (header.expected_bytes() > limits_.max_input_bytes)
+    return grpc::Status(grpc::RESOURCE_EXHAUSTED,
+                        absl::StrCat("mesh of ", header.expected_bytes(), " bytes is over the server's limit of ",
+                                     limits_.max_input_bytes, " bytes"));
+
+  MeshAssembler assembler(limits_.max_input_bytes);
+  int64_t index = 1;
+  while (reader->Read(&msg)) {
+    if (!msg.has_chunk())
+      return grpc::Status(grpc::INVALID_ARGUMENT,
+                          absl::StrCat("message ", index, " of the submit stream: only the first may carry a header"));
+    if (absl::Status s = assembler.Add(msg.chunk()); !s.ok()) return ToGrpc(s);
+    ++index;
+  }
+  if (ctx->IsCancelled()) return grpc::Status(grpc::CANCELLED, "client cancelled the submit");
+  std::string format;
+  auto mesh = assembler.Finish(header, &format);
+  if (!mesh.ok()) return ToGrpc(mesh.status());
+
+  StoredJob job;
+  job.owner = *owner;
+  job.job.set_job_id(NewJobId());
+  job.job.set_request_id(header.request_id());
+  job.job.set_name(header.name());
+  *job.job.mutable_options() = header.options();
+  job.job.set_input_vertices(int64_t(mesh->points.size()));
+  job.job.set_input_tets(int64_t(mesh->tets.size()));
+  job.job.set_input_format(format);
+  {
+    const std::string blob = EncodeMesh(*mesh);
+    *mesh = SegmentedMesh();
+    if (absl::Status s = store_->PutBlob(job.job.job_id(), "input", blob); !s.ok()) return ToGrpc(s);
+  }
+  bool created = false;
+  auto stored = jobs_->Submit(job, &created);
+  if (!stored.ok() || !created) store_->DeleteJob(job.job.job_id()).IgnoreError();  // the orphan input
+  if (!stored.ok()) return ToGrpc(stored.status());
+  *response = stored->job;
+  return grpc::Status::OK;
+}
+
+grpc::Status TetflowService::GetJob(grpc::ServerContext* ctx, const v1::GetJobRequest* req,
+                                    v1::Job* resp) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  auto j = Visible(*owner, req->job_id());
+  if (!j.ok()) return ToGrpc(j.status());
+  *resp = j->job;
+  return grpc::Status::OK;
+}
+
+grpc::Status TetflowService::ListJobs(grpc::ServerContext* ctx, const v1::ListJobsRequest* req,
+                                      v1::ListJobsResponse* resp) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  if (req->page_size() < 0) return grpc::Status(grpc::INVALID_ARGUMENT, "page_size is negative");
+  const int size = req->page_size() == 0 ? 50 : std::min(req->page_size(), 1000);
+  std::vector<v1::JobState> states;
+  for (int s : req->states()) {
+    if (!v1::JobState_IsValid(s) || s == v1::JOB_STATE_UNSPECIFIED)
+      return grpc::Status(grpc::INVALID_ARGUMENT, absl::StrCat("states: bad value ", s));
+    states.push_back(v1::JobState(s));
+  }
+  auto page = store_->ListJobs(*owner, states, req->page_token(), size);
+  if (!page.ok()) return ToGrpc(page.status());
+  for (StoredJob& j : page->jobs) *resp->add_jobs() = std::move(j.job);
+  resp->set_next_page_token(page->next_page_token);
+  return grpc::Status::OK;
+}
+
+grpc::Status TetflowService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJobRequest* req,
+                                      grpc::ServerWriter<v1::JobEvent>* writer) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  auto j = Visible(*owner, req->job_id());
+  if (!j.ok()) return ToGrpc(j.status());
+  if (req->after_sequence() < 0) return grpc::Status(grpc::INVALID_ARGUMENT, "after_sequence is negative");
+  int64_t after = req->after_sequence();
+  for (;;) {
+    auto events = store_->ReadEvents(req->job_id(), after, kReplayBatch);
+    if (!events.ok()) return ToGrpc(events.status());
+    for (const v1::JobEvent& e : *events) {
+      if (!writer->Write(e)) return grpc::Status(grpc::CANCELLED, "watcher went away");
+      after = e.sequence();
+      if (e.has_state_change() && IsTerminal(e.state_change().state())) return grpc::Status::OK;
+    }
+    if (int(events->size()) == kReplayBatch) continue;
+    // Nothing more stored: is the job still there, and already over?
+    auto now = store_->GetJob(req->job_id());
+    if (!now.ok()) {
+      if (absl::IsNotFound(now.status())) return grpc::Status(grpc::NOT_FOUND, absl::StrCat("job '", req->job_id(), "' was deleted"));
+      return ToGrpc(now.status());
+    }
+    if (IsTerminal(now->job.state()) && now->job.last_sequence() <= after) return grpc::Status::OK;
+    if (now->job.last_sequence() > after) continue;
+    while (!jobs_->WaitForEvent(req->job_id(), after, absl::Now() + absl::Milliseconds(250))) {
+      if (ctx->IsCancelled()) return grpc::Status(grpc::CANCELLED, "watcher went away");
+      if (closing_) return grpc::Status(grpc::UNAVAILABLE, "server shutting down: watch again later");
+      auto again = store_->GetJob(req->job_id());  // deleted, or changed by another process
+      if (!again.ok() || again->job.last_sequence() > after) break;
+    }
+  }
+}
+
+grpc::Status TetflowService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req,
+                                       v1::Job* resp) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  auto j = Visible(*owner, req->job_id());
+  if (!j.ok()) return ToGrpc(j.status());
+  auto c = jobs_->Cancel(req->job_id());
+  if (!c.ok()) return ToGrpc(c.status());
+  *resp = c->job;
+  return grpc::Status::OK;
+}
+
+grpc::Status TetflowService::FetchResult(grpc::ServerContext* ctx, const v1::FetchResultRequest* req,
+                                         grpc::ServerWriter<v1::FetchResultResponse>* writer) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  auto j = Visible(*owner, req->job_id());
+  if (!j.ok()) return ToGrpc(j.status());
+  if (j->job.state() != v1::SUCCEEDED)
+    return grpc::Status(grpc::FAILED_PRECONDITION,
+                        absl::StrCat("job '", req->job_id(), "' is ", v1::JobState_Name(j->job.state()),
+                                     ": a result exists once it SUCCEEDED"));
+  if (req->chunk_bytes() < 0) return grpc::Status(grpc::INVALID_ARGUMENT, "chunk_bytes is negative");
+  const size_t chunk = req->chunk_bytes() == 0 ? (1u << 20) : std::min(req->chunk_bytes(), 3 << 20);
+  MeshFormat format = MeshFormat::kMedit;
+  const bool file = req->encoding() == v1::MESH_ENCODING_FILE;
+  if (file && !req->format().empty()) {
+    auto f = ParseFormatName(req->format());
+    if (!f.ok()) return grpc::Status(grpc::INVALID_ARGUMENT, absl::StrCat("format: ", f.status().message()));
+    if (*f == MeshFormat::kTetgen)
+      return grpc::Status(grpc::INVALID_ARGUMENT, "format: tetgen (two files) cannot be fetched as one file");
+    format = *f;
+  }
+  auto blob = store_->GetBlob(req->job_id(), "result");
+  if (!blob.ok()) return ToGrpc(blob.status());
+  auto mesh = DecodeMesh(*blob);
+  blob->clear();
+  if (!mesh.ok()) return ToGrpc(mesh.status());
+
+  v1::FetchResultResponse first;
+  v1::ResultHeader* h = first.mutable_header();
+  *h->mutable_job() = j->job;
+  *h->mutable_final_stats() = j->job.final_stats();
+  h->set_vertices(int64_t(mesh->points.size()));
+  h->set_tets(int64_t(mesh->tets.size()));
+  h->set_triangles(int64_t(mesh->triangles.size()));
+  h->set_encoding(file ? v1::MESH_ENCODING_FILE : v1::MESH_ENCODING_ARRAYS);
+  std::string bytes;
+  if (file) {
+    WriteOptions wo;
+    wo.format = format;
+    wo.binary = req->binary();
+    wo.gzip = req->gzip();
+    auto b = WriteMeshToBytes(*mesh, format, wo);
+    if (!b.ok()) return ToGrpc(b.status());
+    bytes = *std::move(b);
+    h->set_format(FormatName(format));
+    h->set_total_bytes(int64_t(bytes.size()));
+  }
+  if (!writer->Write(first)) return grpc::Status(grpc::CANCELLED, "client went away");
+  if (file) {
+    for (size_t off = 0; off < bytes.size(); off += chunk) {
+      v1::FetchResultResponse r;
+      r.mutable_chunk()->set_file_data(bytes.substr(off, chunk));
+      if (!writer->Write(r)) return grpc::Status(grpc::CANCELLED, "client went away");
+    }
+    return grpc::Status::OK;
+  }
+  v1::FetchResultResponse r;
+  const bool ok = ForEachArrayChunk(*mesh, chunk, [&](const v1::MeshChunk& c) {
+    *r.mutable_chunk() = c;
+    return writer->Write(r);
+  });
+  return ok ? grpc::Status::OK : grpc::Status(grpc::CANCELLED, "client went away");
+}
+
+grpc::Status TetflowService::DeleteJob(grpc::ServerContext* ctx, const v1::DeleteJobRequest* req,
+                                       v1::DeleteJobResponse*) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  auto j = Visible(*owner, req->job_id());
+  if (!j.ok()) return ToGrpc(j.status());
+  return ToGrpc(jobs_->Delete(req->job_id()));
+}
+
+grpc::Status TetflowService::DescribeOptions(grpc::ServerContext* ctx, const v1::DescribeOptionsRequest*,
+                                             v1::DescribeOptionsResponse* resp) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  for (const OptionInfo& i : OptionTable()) {
+    v1::OptionDescription* d = resp->add_options();
+    d->set_name(i.name);
+    switch (i.type) {
+      case OptionInfo::Type::kBool: d->set_type(v1::OptionDescription::BOOL); break;
+      case OptionInfo::Type::kInt: d->set_type(v1::OptionDescription::INT); break;
+      case OptionInfo::Type::kDouble: d->set_type(v1::OptionDescription::DOUBLE); break;
+      case OptionInfo::Type::kChoice: d->set_type(v1::OptionDescription::CHOICE); break;
+    }
+    d->set_default_value(i.default_value);
+    if (i.type == OptionInfo::Type::kInt || i.type == OptionInfo::Type::kDouble) {
+      d->set_min(i.min);
+      d->set_max(i.max);
+    }
+    for (const std::string& c : i.choices) d->add_choices(c);
+    d->set_doc(i.doc);
+  }
+  return grpc::Status::OK;
+}
+
+grpc::Status TetflowService::GetServerInfo(grpc::ServerContext* ctx, const v1::GetServerInfoRequest*,
+                                           v1::ServerInfo* resp) {
+  auto owner = auth_->Authenticate(*ctx);
+  if (!owner.ok()) return ToGrpc(owner.status());
+  resp->set_version(limits_.version);
+  for (const std::string& f : SupportedFormats()) resp->add_formats(f);
+  resp->set_max_input_bytes(limits_.max_input_bytes);
+  resp->set_max_queued_jobs(jobs_->options().max_queued);
+  resp->set_max_running_jobs(jobs_->options().max_running);
+  resp->set_job_time_limit_seconds(jobs_->options().time_limit_seconds);
+  resp->set_auth_required(auth_->enabled());
+  return grpc::Status::OK;
+}
+
+}  // namespace tetflow::server
