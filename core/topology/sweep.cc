@@ -42,14 +42,20 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   ctx.budget = &budget;
   int64_t attempts = 0;
   Candidate best;
+  for (Op op : {Op::kFlip23, Op::kFlip32, Op::kFlip44, Op::kFlip22, Op::kEdgeRemoval,
+                Op::kInterfaceEdgeRemoval, Op::kBoundaryEdgeRemoval})
+    counters[OpName(op)] += 0;
+  counters["passes"] = 0;
   for (int pass = 1; pass <= options.passes; ++pass) {
     int64_t done = 0;
     const int32_t n = m.num_slots();
     for (int32_t t = 0; t < n; ++t) {
       if (!m.alive(t) || !(m.quality(t) < options.quality_threshold)) continue;
-      if ((++attempts & 255) == 0 && cancelled && cancelled())
+      if ((attempts++ & 63) == 0 && cancelled && cancelled()) {
+        counters["attempts"] += attempts;
         return absl::CancelledError(
             absl::StrFormat("topology: cancelled in pass %d at tet slot %d", pass, t));
+      }
       BestOperation(ctx, t, &best);
       if (best.op == Op::kNone || !(best.min_q > m.quality(t))) continue;
       absl::Status s = m.Replace(best.old_tets.data(), best.n_old, best.new_tets.data(),
