@@ -1,0 +1,321 @@
+// Shared pieces of the remote verbs (see remote_common.h). Named cmd_remote_* so that it is
+// compiled only with the client library, like the verbs.
+#include <unistd.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_replace.h"
+#include "absl/strings/strip.h"
+#include "client/cpp/cli/remote_common.h"
+#include "core/quality/stats.h"
+
+namespace tetflow::cli {
+
+std::vector<std::string> RemoteBooleanFlags(std::vector<std::string> more) {
+  more.insert(more.end(), {"tls", "help", "json"});
+  return more;
+}
+
+const std::set<std::string>& ConnectionFlags() {
+  static const std::set<std::string> f = {"server", "token-file", "tls", "tls-ca", "deadline",
+                                          "retry-seconds", "help", "json", "set"};
+  return f;
+}
+
+const char* ConnectionUsage() {
+  return "  --server ADDR      server host:port (or env TETFLOW_SERVER)\n"
+         "  --token-file F     file holding the bearer token (or env TETFLOW_TOKEN)\n"
+         "  --tls              TLS with the system roots; --tls-ca F: trust the CA in F (PEM)\n"
+         "  --deadline S       seconds per call (60); --retry-seconds S: retry budget (30)\n";
+}
+
+namespace {
+absl::StatusOr<std::string> ReadWholeFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(path, ": cannot read"));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+bool ParseSeconds(const std::string& text, double* out) {
+  char* end = nullptr;
+  *out = std::strtod(text.c_str(), &end);
+  return end != text.c_str() && *end == '\0' && *out >= 0;
+}
+}  // namespace
+
+std::unique_ptr<client::Client> ConnectFromArgs(const ParsedArgs& p, const std::string& verb,
+                                                int* exit_code) {
+  client::ConnectOptions o;
+  o.address = p.get("server");
+  if (o.address.empty() && std::getenv("TETFLOW_SERVER")) o.address = std::getenv("TETFLOW_SERVER");
+  if (o.address.empty()) {
+    std::fprintf(stderr, "tetflow %s: no server: give --server HOST:PORT (or set TETFLOW_SERVER)\n",
+                 verb.c_str());
+    *exit_code = kUsage;
+    return nullptr;
+  }
+  if (p.has("token-file")) {
+    auto t = ReadWholeFile(p.get("token-file"));
+    if (!t.ok()) {
+      std::fprintf(stderr, "tetflow %s: --token-file %s\n", verb.c_str(),
+                   std::string(t.status().message()).c_str());
+      *exit_code = kIoError;
+      return nullptr;
+    }
+    o.token = std::string(absl::StripAsciiWhitespace(*t));
+  } else if (const char* env = std::getenv("TETFLOW_TOKEN")) {
+    o.token = std::string(absl::StripAsciiWhitespace(env));
+  }
+  o.tls = p.has("tls");
+  if (p.has("tls-ca")) {
+    auto pem = ReadWholeFile(p.get("tls-ca"));
+    if (!pem.ok()) {
+      std::fprintf(stderr, "tetflow %s: --tls-ca %s\n", verb.c_str(),
+                   std::string(pem.status().message()).c_str());
+      *exit_code = kIoError;
+      return nullptr;
+    }
+    o.tls_ca_pem = *pem;
+    o.tls = true;
+  }
+  for (const char* name : {"deadline", "retry-seconds"}) {
+    if (!p.has(name)) continue;
+    double v = 0;
+    if (!ParseSeconds(p.get(name), &v)) {
+      std::fprintf(stderr, "tetflow %s: --%s needs a number of seconds, not '%s'\n", verb.c_str(),
+                   name, p.get(name).c_str());
+      *exit_code = kUsage;
+      return nullptr;
+    }
+    (std::string(name) == "deadline" ? o.deadline_seconds : o.retry_seconds) = v;
+  }
+  auto c = client::Client::Connect(o);
+  if (!c.ok()) {
+    *exit_code = ReportError(verb, c.status());
+    return nullptr;
+  }
+  return std::move(*c);
+}
+
+absl::StatusOr<std::map<std::string, std::string>> EngineOptionsFromArgs(
+    const ParsedArgs& p, const std::set<std::string>& known) {
+  std::map<std::string, std::string> out;
+  for (const auto& [k, v] : p.flags) {
+    if (k == "set") {
+      const size_t eq = v.find('=');
+      if (eq == std::string::npos || eq == 0)
+        return absl::InvalidArgumentError(absl::StrCat("--set needs NAME=VALUE, not '", v, "'"));
+      out[absl::StrReplaceAll(v.substr(0, eq), {{"-", "_"}})] = v.substr(eq + 1);
+      continue;
+    }
+    if (known.count(k) || ConnectionFlags().count(k)) continue;
+    out[absl::StrReplaceAll(k, {{"-", "_"}})] = v;  // the server validates names and values
+  }
+  return out;
+}
+
+int ReportError(const std::string& verb, const absl::Status& s) {
+  int code = kServerError;
+  const char* who = "server";
+  switch (s.code()) {
+    case absl::StatusCode::kInvalidArgument:
+    case absl::StatusCode::kNotFound:
+    case absl::StatusCode::kFailedPrecondition:
+    case absl::StatusCode::kOutOfRange:
+    case absl::StatusCode::kAlreadyExists:
+      code = kBadInput;
+      break;
+    case absl::StatusCode::kUnavailable:
+      who = "server unreachable";
+      break;
+    default:
+      break;
+  }
+  std::fprintf(stderr, "tetflow %s: %s: %s: %s\n", verb.c_str(), who,
+               absl::StatusCodeToString(s.code()).c_str(), std::string(s.message()).c_str());
+  return code;
+}
+
+int ExitCodeForJob(const std::string& verb, const v1::Job& job) {
+  switch (job.state()) {
+    case v1::SUCCEEDED:
+      return kOk;
+    case v1::FAILED:
+      std::fprintf(stderr, "tetflow %s: job %s failed: %s\n", verb.c_str(), job.job_id().c_str(),
+                   job.error().message().c_str());
+      return kJobFailed;
+    case v1::CANCELLED:
+      std::fprintf(stderr, "tetflow %s: job %s was cancelled%s%s\n", verb.c_str(),
+                   job.job_id().c_str(), job.error().message().empty() ? "" : ": ",
+                   job.error().message().c_str());
+      return kJobCancelled;
+    default:
+      std::fprintf(stderr, "tetflow %s: job %s is %s\n", verb.c_str(), job.job_id().c_str(),
+                   client::StateName(job.state()).c_str());
+      return kServerError;
+  }
+}
+
+std::string StepLine(const v1::StepEvent& st) {
+  return absl::StrFormat("%-22s it %d  %s  dV %.2e  %.2fs", st.step(), st.iteration(),
+                         StatsOneLine(client::StatsFromProto(st.stats())), st.max_volume_drift(),
+                         st.elapsed_seconds());
+}
+
+namespace {
+std::string TimeText(const google::protobuf::Timestamp& t) {
+  if (t.seconds() == 0 && t.nanos() == 0) return "";
+  const time_t secs = time_t(t.seconds());
+  struct tm tm;
+  gmtime_r(&secs, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+}  // namespace
+
+nlohmann::json EventToJson(const v1::JobEvent& e) {
+  nlohmann::json j;
+  j["job_id"] = e.job_id();
+  j["sequence"] = e.sequence();
+  j["time"] = TimeText(e.time());
+  if (e.has_state_change()) {
+    j["type"] = "state";
+    j["state"] = client::StateName(e.state_change().state());
+    j["reason"] = e.state_change().reason();
+    if (!e.state_change().error().message().empty()) j["error"] = e.state_change().error().message();
+  } else {
+    const auto& st = e.step();
+    j["type"] = "step";
+    j["step"] = st.step();
+    j["iteration"] = st.iteration();
+    j["elapsed_seconds"] = st.elapsed_seconds();
+    j["step_seconds"] = st.step_seconds();
+    j["max_volume_drift"] = st.max_volume_drift();
+    j["max_displacement"] = st.max_displacement();
+    nlohmann::json counters = nlohmann::json::object();
+    for (const auto& [k, v] : st.counters()) counters[k] = v;
+    j["counters"] = counters;
+    j["stats"] = StatsToJson(client::StatsFromProto(st.stats()), false);
+  }
+  return j;
+}
+
+nlohmann::json JobToJson(const v1::Job& job) {
+  nlohmann::json j;
+  j["job_id"] = job.job_id();
+  j["state"] = client::StateName(job.state());
+  j["name"] = job.name();
+  j["request_id"] = job.request_id();
+  nlohmann::json opts = nlohmann::json::object();
+  for (const auto& [k, v] : job.options()) opts[k] = v;
+  j["options"] = opts;
+  j["create_time"] = TimeText(job.create_time());
+  j["start_time"] = TimeText(job.start_time());
+  j["end_time"] = TimeText(job.end_time());
+  if (!job.error().message().empty() || job.error().code() != 0) {
+    j["error"] = {{"code", job.error().code()}, {"message", job.error().message()}};
+  }
+  j["input_vertices"] = job.input_vertices();
+  j["input_tets"] = job.input_tets();
+  j["last_sequence"] = job.last_sequence();
+  j["attempts"] = job.attempts();
+  j["current_step"] = job.current_step();
+  j["current_iteration"] = job.current_iteration();
+  j["input_format"] = job.input_format();
+  if (job.has_initial_stats())
+    j["initial_stats"] = StatsToJson(client::StatsFromProto(job.initial_stats()), false);
+  if (job.has_final_stats())
+    j["final_stats"] = StatsToJson(client::StatsFromProto(job.final_stats()), false);
+  return j;
+}
+
+std::string JobLine(const v1::Job& j) {
+  std::string quality;
+  if (j.has_final_stats() && j.has_initial_stats()) {
+    quality = absl::StrFormat("Qmin %.4f -> %.4f", j.initial_stats().q_min(), j.final_stats().q_min());
+  } else if (j.has_initial_stats()) {
+    quality = absl::StrFormat("Qmin %.4f", j.initial_stats().q_min());
+  }
+  std::string where = j.state() == v1::RUNNING
+                          ? absl::StrFormat("%s it %d", j.current_step(), j.current_iteration())
+                          : "";
+  return absl::StrFormat("%-34s %-10s %-24s %-20s %-26s %s", j.job_id(),
+                         client::StateName(j.state()), j.name(), TimeText(j.create_time()), where,
+                         quality);
+}
+
+namespace {
+// Where a step sits in the engine's schedule, for the progress bar.
+double Fraction(const v1::StepEvent& st, int outer_iterations) {
+  static const char* kSchedule[] = {"curve_fairing", "curve_regularization", "patch_fairing",
+                                    "patch_regularization", "interior_smoothing", "topology"};
+  if (st.step() == "input") return 0;
+  if (st.step() == "final") return 1;
+  int k = 5;
+  for (int i = 0; i < 6; ++i)
+    if (st.step() == kSchedule[i]) k = i;
+  const double f = (std::max(1, st.iteration()) - 1 + (k + 1) / 6.0) / std::max(1, outer_iterations);
+  return std::min(f, 0.99);
+}
+
+void DrawBar(double f, const std::string& text) {
+  const int width = 30;
+  const int filled = int(f * width + 0.5);
+  std::fprintf(stderr, "\r[%s%s] %3d%% %-40.40s", std::string(filled, '#').c_str(),
+               std::string(width - filled, '.').c_str(), int(f * 100 + 0.5), text.c_str());
+  std::fflush(stderr);
+}
+}  // namespace
+
+absl::StatusOr<v1::Job> WatchAndPrint(client::Client& c, const std::string& job_id, bool json,
+                                      int64_t after_sequence) {
+  const bool bar = !json && isatty(fileno(stderr));
+  int outer = 0;
+  if (bar) {
+    auto job = c.GetJob(job_id);
+    if (!job.ok()) return job.status();
+    auto it = job->options().find("outer_iterations");
+    if (it != job->options().end()) outer = std::atoi(it->second.c_str());
+    if (outer <= 0) {
+      auto opts = c.DescribeOptions();
+      if (opts.ok())
+        for (const auto& o : opts->options())
+          if (o.name() == "outer_iterations") outer = std::atoi(o.default_value().c_str());
+    }
+  }
+  bool bar_drawn = false;
+  auto r = c.Wait(
+      job_id,
+      [&](const v1::JobEvent& e) {
+        if (bar_drawn) std::fprintf(stderr, "\r%*s\r", 80, "");  // clear the bar for the line
+        if (json) {
+          std::cout << EventToJson(e).dump() << std::endl;
+        } else if (e.has_step()) {
+          std::cout << StepLine(e.step()) << std::endl;
+        } else {
+          std::cout << "# " << client::StateName(e.state_change().state())
+                    << (e.state_change().reason().empty() ? "" : ": ") << e.state_change().reason()
+                    << std::endl;
+        }
+        if (bar && e.has_step()) {
+          DrawBar(Fraction(e.step(), outer),
+                  absl::StrFormat("%s it %d Qmin %.3f", e.step().step(), e.step().iteration(),
+                                  e.step().stats().q_min()));
+          bar_drawn = true;
+        }
+        return true;
+      },
+      after_sequence);
+  if (bar_drawn) std::fprintf(stderr, "\r%*s\r", 80, "");
+  return r;
+}
+
+}  // namespace tetflow::cli
