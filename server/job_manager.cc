@@ -205,9 +205,12 @@ absl::Status JobManager::Delete(const std::string& job_id) {
 bool JobManager::WaitForEvent(const std::string& job_id, int64_t after_sequence,
                               absl::Time deadline) {
   std::unique_lock<std::mutex> lock(mu_);
+  // Terminal (and deleted) jobs leave last_seq_: their disappearance is news as well.
+  const bool tracked = last_seq_.count(job_id) > 0;
   auto ready = [&] {
     auto it = last_seq_.find(job_id);
-    return it != last_seq_.end() && it->second > after_sequence;
+    if (it == last_seq_.end()) return tracked;
+    return it->second > after_sequence;
   };
   while (!ready()) {
     const absl::Duration left = deadline - absl::Now();

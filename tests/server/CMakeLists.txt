@@ -1,0 +1,20 @@
+# Server tests: the store and the job manager (with a fake runner), then the real server driven
+# through the generated stub (in-process on a loopback port, and as a subprocess for kill -9).
+if(NOT TARGET tetflow_server_lib)
+  return()
+endif()
+add_library(tetflow_server_test_util STATIC server_test_util.cc)
+target_link_libraries(tetflow_server_test_util PUBLIC tetflow_server_lib tetflow_test_support GTest::gtest)
+
+file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+foreach(src ${srcs})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE tetflow_server_test_util GTest::gtest_main)
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES LABELS server TIMEOUT 300)
+endforeach()
+if(TARGET server_restart_test AND TARGET tetflow-server)
+  add_dependencies(server_restart_test tetflow-server)
+  target_compile_definitions(server_restart_test PRIVATE TETFLOW_SERVER_BINARY="$<TARGET_FILE:tetflow-server>")
+endif()
