@@ -31,11 +31,11 @@ RUN cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DTETFLOW_TESTS=OFF
 COPY proto ./proto
 COPY server ./server
 COPY client/cpp ./client/cpp
+# Just the two programs the image ships (not the benchmarks or other tools).
 RUN cmake -S . -B /build -DTETFLOW_CORE_ONLY=OFF \
- && cmake --build /build -j"$(nproc)" \
- && cmake --install /build --prefix /opt/tetflow --strip \
- && test -x /opt/tetflow/bin/tetflow-server \
- && test -x /opt/tetflow/bin/tetflow
+ && cmake --build /build -j"$(nproc)" --target tetflow-server tetflow \
+ && install -d /opt/tetflow/bin \
+ && install -s -m 0755 /build/server/tetflow-server /build/client/cpp/tetflow /opt/tetflow/bin/
 # The HEALTHCHECK's client: grpc.health.v1.Health/Check, exit 0 when SERVING.
 COPY docker/healthcheck.cc ./docker/
 RUN g++ -std=c++20 -O2 -Wall -Wextra -s -o /opt/tetflow/bin/tetflow-healthcheck \

@@ -18,7 +18,7 @@ services:
       dockerfile: docker/Dockerfile
       args:
         BASE: ${TETFLOW_BASE:-debian:bookworm-slim}   # any Debian 12 image
-    image: tetflow:latest
+    image: ${TETFLOW_IMAGE:-tetflow:latest}
     init: true                       # PID 1 forwards SIGTERM and reaps; the server drains on it
     command: ["--tokens=/run/secrets/tetflow_tokens"]   # appended to the image's ENTRYPOINT
     ports:
@@ -31,19 +31,25 @@ services:
     restart: unless-stopped
     # healthcheck: the image's HEALTHCHECK (tetflow-healthcheck, grpc.health.v1 on 127.0.0.1:50051)
 
-  # The image's C++ command line against the server, on the compose network:
-  #   docker compose -f docker/compose.yaml run --rm cli info
-  # (files to submit or fetch go through ./work, mounted at /work).
+  # The image's C++ command line against the server, over the compose network; files to submit
+  # or fetch go through docker/work (mounted at /work). The token is the first word of the
+  # first line of the token file:
+  #   docker compose -f docker/compose.yaml run --rm cli example in.mesh
+  #   docker compose -f docker/compose.yaml run --rm cli improve-remote in.mesh out.mesh
+  #   docker compose -f docker/compose.yaml run --rm cli list
   cli:
-    image: tetflow:latest
+    image: ${TETFLOW_IMAGE:-tetflow:latest}
     profiles: ["tools"]
     depends_on:
       server:
         condition: service_healthy
-    entrypoint: ["/usr/local/bin/tetflow"]
+    entrypoint:
+      - /bin/sh
+      - -c
+      - 'read -r TETFLOW_TOKEN _ < /run/secrets/tetflow_tokens && export TETFLOW_TOKEN && exec /usr/local/bin/tetflow "$$@"'
+      - tetflow
     environment:
       TETFLOW_SERVER: server:50051
-      TETFLOW_TOKEN_FILE: /run/secrets/tetflow_tokens
     volumes:
       - ./work:/work
     working_dir: /work
