@@ -336,6 +336,9 @@ class Job:
                             s.get("dihedral_max", 0)))
                     else:
                         bar.set_description("%s %s" % (self.job_id[:12], ev.state))
+            if bar is not None and bar.total is not None:
+                bar.total = bar.n  # the run's real step count (disabled steps, early stop)
+                bar.refresh()
         finally:
             if bar is not None:
                 bar.close()

@@ -116,34 +116,42 @@ def plot_histograms(before: Snapshot, after: Snapshot, path) -> pathlib.Path:
 
 def plot_steps(steps: Sequence[dict], path) -> pathlib.Path:
     """``steps``: one dict per step event with keys step, iteration, Q_min, Q_avg, dihedral_min,
-    dihedral_max, Q_lt_0.2 and (optionally) max_volume_drift."""
+    dihedral_max, Q_lt_0.2 and (optionally) max_volume_drift. Four panels, each autoscaled, so
+    small gains on the worst tet stay visible; dotted lines separate the outer iterations."""
     plt = _plt()
     x = np.arange(len(steps))
     names = ["%s%s" % (s["step"], "" if s.get("iteration", 0) == 0 or s["step"] in ("input", "final")
                        else " #%d" % s["iteration"]) for s in steps]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(max(8, 0.45 * len(steps) + 3), 7.5), sharex=True,
-                                 constrained_layout=True)
-    a1.plot(x, [s.get("Q_min", 0) for s in steps], "o-", color="#c0392b", label="min Q")
-    a1.plot(x, [s.get("Q_avg", 0) for s in steps], "s-", color=AFTER_COLOR, label="mean Q")
-    a1.set_ylabel("Liu-Joe Q")
-    a1.set_ylim(0, 1)
-    a1.grid(alpha=0.3)
-    ax1b = a1.twinx()
-    ax1b.plot(x, [s.get("Q_lt_0.2", 0) for s in steps], "^--", color="#7f7f7f", label="tets Q<0.2")
-    ax1b.set_ylabel("tets with Q < 0.2", color="#555555")
-    h1, l1 = a1.get_legend_handles_labels()
-    h2, l2 = ax1b.get_legend_handles_labels()
-    a1.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=9)
-    a1.set_title("Quality after every step")
-    a2.plot(x, [s.get("dihedral_min", 0) for s in steps], "o-", color="#c0392b", label="min dihedral")
-    a2.plot(x, [s.get("dihedral_max", 0) for s in steps], "o-", color="#8e44ad", label="max dihedral")
-    a2.set_ylabel("degrees")
-    a2.set_ylim(0, 180)
-    a2.set_yticks(range(0, 181, 30))
-    a2.grid(alpha=0.3)
-    a2.legend(loc="center right", fontsize=9)
-    a2.set_xticks(x)
-    a2.set_xticklabels(names, rotation=45, ha="right", fontsize=8)
+    fig, axes = plt.subplots(2, 2, figsize=(max(11, 0.5 * len(steps) + 5), 8), sharex=True,
+                             constrained_layout=True)
+    panels = [
+        (axes[0][0], "Q_min", "worst tet quality (min Q)", "#c0392b", "%.4f"),
+        (axes[0][1], "Q_avg", "mean quality (Q)", AFTER_COLOR, "%.4f"),
+        (axes[1][0], "dihedral_min", "smallest dihedral angle (°)", "#c0392b", "%.2f°"),
+        (axes[1][1], "dihedral_max", "largest dihedral angle (°)", "#8e44ad", "%.2f°"),
+    ]
+    bounds = [k for k in range(1, len(steps)) if steps[k].get("iteration", 0) != steps[k - 1].get("iteration", 0)]
+    for ax, key, title, color, fmt in panels:
+        y = np.array([float(s.get(key, 0.0)) for s in steps])
+        ax.plot(x, y, "o-", color=color, lw=1.6, ms=4)
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        for b in bounds:
+            ax.axvline(b - 0.5, color="k", lw=0.5, ls=":")
+        if len(y):
+            lo, hi = float(y.min()), float(y.max())
+            pad = (hi - lo) * 0.15 or max(abs(hi) * 0.05, 1e-6)
+            ax.set_ylim(lo - pad, hi + pad)
+            ax.annotate(fmt % y[0], (x[0], y[0]), textcoords="offset points", xytext=(4, 6), fontsize=8)
+            ax.annotate(fmt % y[-1], (x[-1], y[-1]), textcoords="offset points", xytext=(-10, 6),
+                        fontsize=8, ha="right", color=color, weight="bold")
+    twin = axes[0][1].twinx()
+    twin.plot(x, [s.get("Q_lt_0.2", 0) for s in steps], "^--", color="#7f7f7f", ms=4)
+    twin.set_ylabel("tets with Q < 0.2 (grey)", color="#555555", fontsize=9)
+    for ax in axes[1]:
+        ax.set_xticks(x)
+        ax.set_xticklabels(names, rotation=50, ha="right", fontsize=8)
+    fig.suptitle("Quality after every step (%d steps)" % len(steps), fontsize=11)
     path = pathlib.Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
