@@ -18,7 +18,8 @@ StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step) {
   std::vector<Vec3> disp(pts.size(), Vec3::Zero());
   std::vector<char> has(pts.size(), 0);
   std::vector<double> moved(pts.size(), 0);
-  int64_t moved_count = 0, rejected = 0;
+  int64_t moved_count = 0, rejected = 0, corr_rejected = 0;
+  const std::map<int32_t, double> vol0 = LabelVolumeMap(*ctx.mesh);
   for (int it = 0; it < iterations; ++it) {
     for (size_t c = 0; c < ctx.original.num_curves(); ++c) {
       const auto& cv = ctx.original.curve_vertices(int32_t(c));
@@ -67,7 +68,10 @@ StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step) {
     for (size_t v = 0; v < pts.size(); ++v)
       if (has[v]) ok[v] ? ++moved_count : ++rejected;
     std::fill(has.begin(), has.end(), 0);
+    // Curves move label boundaries: the adjacent patches give the volume back.
+    if (!ctx.surface_only) corr_rejected += LabelVolumeCorrection(ctx, vol0, 3);
   }
+  out.counters["volume_correction_rejected"] = corr_rejected;
   out.counters["curve_moves"] = moved_count;
   out.counters["curve_moves_rejected"] = rejected;
   out.max_displacement = MaxDisplacement(start, pts);

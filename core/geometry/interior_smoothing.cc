@@ -58,9 +58,12 @@ Vec3 MinNormPoint(const std::vector<Vec3>& g) {
   return d;
 }
 
+constexpr double kBad = 0.2;  // the paper's first quality bin: [0, 0.2)
+
 struct Local {
   std::vector<double> q;  // per incident tet
   double worst = 1;
+  int bad = 0;            // incident tets with Q < kBad
   double energy = 0;      // eq. (17) restricted to the incident tets
 };
 
@@ -80,6 +83,7 @@ Local Evaluate(const GeomContext& ctx, int32_t v, const Vec3& x, bool* valid) {
     const double Q = LiuJoeQ(*q[0], *q[1], *q[2], *q[3]);
     L.q.push_back(Q);
     L.worst = std::min(L.worst, Q);
+    L.bad += Q < kBad;
     // eq. (17): 1/2 (1/Q - 1)^2, 1/Q being the paper's inverse quality.
     L.energy += 0.5 * (1.0 / Q - 1.0) * (1.0 / Q - 1.0);
   }
@@ -119,13 +123,20 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const std::string& objective, i
   auto try_line = [&](const Vec3& dir, double r, bool energy_mode) {
     for (int ls = 0; ls < 12; ++ls, r *= 0.5) {
       Vec3 p = pts[v] + r * dir;
-      if (constrained) p = ConstrainToClass(ctx, v, p, Constraint::kProject);
+      if (constrained) {
+        Vec3 c;
+        if (!ConstrainToClass(ctx, v, p, Constraint::kProjectKeepVolume, &c)) continue;
+        p = c;
+      }
       bool ok;
       ++*evals;
       Local nl = Evaluate(ctx, v, p, &ok);
       if (!ok) continue;
+      // Energy mode: eq. (17) decreases, worst incident Q not lowered. Max-min mode: the worst
+      // rises and no tet is pushed into the lowest bin (a lexicographic max-min: raising one
+      // sliver must not make several new bad tets).
       const bool accept = energy_mode ? (nl.energy < cur.energy && nl.worst >= cur.worst)
-                                      : (nl.worst > cur.worst + 1e-9);
+                                      : (nl.worst > cur.worst + 1e-9 && nl.bad <= cur.bad && nl.energy <= cur.energy);
       if (accept) {
         pts[v] = p;
         cur = std::move(nl);
@@ -187,7 +198,6 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
   auto& pts = ctx.mesh->points;
   const std::vector<Vec3> start = pts;
   const size_t n = pts.size();
-  const std::vector<double> vol0 = PatchVolumes(ctx);
   std::vector<char> moved(n, 0);
   std::vector<int64_t> evals(n, 0);
   int64_t total_moved = 0, total_evals = 0;
@@ -211,13 +221,8 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
     if (m == 0) break;
   }
   for (size_t v = 0; v < n; ++v) total_evals += evals[v];
-  // Sliding on the piecewise-linear original patch changes label volumes to second order; give
-  // the volume back along the patch normals.
-  int64_t corr_rej = 0;
-  if (options.move_interface && !out.cancelled) corr_rej = PatchVolumeCorrection(ctx, vol0, 2);
   out.counters["vertex_moves"] = total_moved;
   out.counters["evaluations"] = total_evals;
-  out.counters["volume_correction_rejected"] = corr_rej;
   out.max_displacement = MaxDisplacement(start, pts);
   return out;
 }

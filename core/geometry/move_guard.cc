@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include <Eigen/Eigenvalues>
+
 #include "core/mesh/orientation.h"
 #include "core/quality/tet_quality.h"
 
@@ -54,10 +56,11 @@ void GeomContext::Refresh() {
     if (colour[v] >= 0) colours[colour[v]].push_back(int32_t(v));
 }
 
-double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid) {
+double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad) {
   const auto& pts = ctx.mesh->points;
   double worst = 1e300;
   *valid = true;
+  int nbad = 0;
   if (!ctx.surface_only) {
     for (int32_t t : ctx.vt.of(v)) {
       const Tet& tv = ctx.mesh->tets[t];
@@ -67,7 +70,9 @@ double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* va
         *valid = false;
         return -1;
       }
-      worst = std::min(worst, LiuJoeQ(*q[0], *q[1], *q[2], *q[3]));
+      const double Q = LiuJoeQ(*q[0], *q[1], *q[2], *q[3]);
+      nbad += Q < kBadQuality;
+      worst = std::min(worst, Q);
     }
   } else {
     for (int32_t t : ctx.tris_of(v)) {
@@ -79,24 +84,96 @@ double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* va
         *valid = false;
         return -1;
       }
-      worst = std::min(worst, TriangleQuality(*q[0], *q[1], *q[2]));
+      const double Q = TriangleQuality(*q[0], *q[1], *q[2]);
+      nbad += Q < kBadQuality;
+      worst = std::min(worst, Q);
     }
   }
+  if (bad) *bad = nbad;
   return worst == 1e300 ? 1.0 : worst;
 }
 
-Vec3 ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c) {
+namespace {
+
+// Projects d onto the null space of the volume gradients of the labels around v.
+Vec3 VolumeNeutral(const GeomContext& ctx, int32_t v, const Vec3& d) {
+  const auto& pts = ctx.mesh->points;
+  // a_l = sum over tets of label l at v of dV/dx_v = -N_i / 6 (N_i: outward normal of the face
+  // opposite v, times twice its area).
+  int32_t labels[16];
+  Vec3 grads[16];
+  int nl = 0;
+  double scale = 0;
+  for (int32_t t : ctx.vt.of(v)) {
+    const Tet& tv = ctx.mesh->tets[t];
+    const int i = LocalIndex(tv, v);
+    const auto& f = kTetFaces[i];
+    const Vec3 g = -(pts[tv[f[1]]] - pts[tv[f[0]]]).cross(pts[tv[f[2]]] - pts[tv[f[0]]]) / 6.0;
+    scale += g.norm();
+    const int32_t l = ctx.mesh->labels[t];
+    int k = 0;
+    while (k < nl && labels[k] != l) ++k;
+    if (k == nl) {
+      if (nl == 16) return Vec3::Zero();  // pathological: do not move
+      labels[nl] = l, grads[nl] = Vec3::Zero(), ++nl;
+    }
+    grads[k] += g;
+  }
+  Eigen::Matrix3d M = Eigen::Matrix3d::Zero();
+  for (int k = 0; k < nl; ++k) {
+    const double n = grads[k].norm();
+    if (n > 1e-9 * scale) M += (grads[k] / n) * (grads[k] / n).transpose();
+  }
+  if (M.trace() == 0) return d;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(M);
+  const double lmax = es.eigenvalues()[2];
+  Vec3 r = d;
+  for (int k = 0; k < 3; ++k)
+    if (es.eigenvalues()[k] > 1e-8 * lmax) {
+      const Vec3 e = es.eigenvectors().col(k);
+      r -= e * e.dot(d);
+    }
+  return r;
+}
+
+}  // namespace
+
+bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, Vec3* out) {
   const VertexClass cls = ctx.iface.vertex_class[v];
-  if (cls == VertexClass::kInterior) return p;
-  if (cls == VertexClass::kFixed) return ctx.mesh->points[v];
-  const Vec3 q = cls == VertexClass::kSurface
-                     ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], p, &ctx.hint[v])
-                     : ctx.original.ClosestOnCurve(ctx.orig_curve[v], p, &ctx.hint[v]);
-  if (c == Constraint::kProject) return q;
-  const Vec3 off = p - q;
-  const double d = off.norm();
-  if (d <= ctx.max_distance) return p;
-  return q + off * (ctx.max_distance / d);
+  const Vec3& x = ctx.mesh->points[v];
+  if (cls == VertexClass::kInterior) return *out = p, true;
+  if (cls == VertexClass::kFixed) return *out = x, true;
+  auto closest = [&](const Vec3& y) {
+    return cls == VertexClass::kSurface ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], y, &ctx.hint[v])
+                                        : ctx.original.ClosestOnCurve(ctx.orig_curve[v], y, &ctx.hint[v]);
+  };
+  const Vec3 q = closest(p);
+  if (c == Constraint::kProject) return *out = q, true;
+  if (c == Constraint::kBound) {
+    const Vec3 off = p - q;
+    const double d = off.norm();
+    *out = d <= ctx.max_distance ? p : Vec3(q + off * (ctx.max_distance / d));
+    return true;
+  }
+  // kProjectKeepVolume
+  if (ctx.surface_only) return *out = q, true;
+  const Vec3 y = x + VolumeNeutral(ctx, v, q - x);
+  int32_t hint = ctx.hint[v];
+  const Vec3 qy = cls == VertexClass::kSurface ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], y, &hint)
+                                               : ctx.original.ClosestOnCurve(ctx.orig_curve[v], y, &hint);
+  if ((y - qy).norm() > ctx.max_distance) return false;
+  return *out = y, true;
+}
+
+std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& m) {
+  std::map<int32_t, double> v;
+  for (size_t t = 0; t < m.tets.size(); ++t) {
+    const Tet& tv = m.tets[t];
+    v[m.labels[t]] += (m.points[tv[1]] - m.points[tv[0]])
+                          .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
+                      6.0;
+  }
+  return v;
 }
 
 // Remark 1: shrink the step by 0.618 until nothing inverts (and quality stays acceptable).
@@ -104,16 +181,23 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
   if (!ctx.movable(v)) return 0;
   const Vec3 x = ctx.mesh->points[v];
   bool valid0;
-  const double old = WorstQualityAt(ctx, v, x, &valid0);
-  const double required = a == Acceptance::kFloor ? std::min(old, ctx.q_floor) : old;
+  int bad0 = 0;
+  const double old = WorstQualityAt(ctx, v, x, &valid0, &bad0);
+  const double required = a == Acceptance::kFloor     ? std::min(old, ctx.q_floor)
+                          : a == Acceptance::kRelaxed ? 0.9 * std::min(old, ctx.q_floor)
+                                                      : old;
   double s = 1;
   for (int k = 0; k <= max_shrinks; ++k, s *= 0.618) {
-    const Vec3 p = ConstrainToClass(ctx, v, x + s * d, c);
+    Vec3 p;
+    if (!ConstrainToClass(ctx, v, x + s * d, c, &p)) continue;
     if (p == x) return 0;
     bool valid;
-    const double q = WorstQualityAt(ctx, v, p, &valid);
+    int bad = 0;
+    const double q = WorstQualityAt(ctx, v, p, &valid, &bad);
     if (!valid) continue;
-    if (a == Acceptance::kFloor ? q >= required : q > required) {
+    // kFloor also refuses to push a tet into the lowest quality bin.
+    if (a == Acceptance::kFloor && bad > bad0) continue;
+    if (a == Acceptance::kImprove ? q > required : q >= required) {
       ctx.mesh->points[v] = p;
       return (p - x).norm();
     }

@@ -23,12 +23,18 @@ namespace tetflow {
 enum class Constraint {
   kProject,  // surface/curve vertices are projected onto the original patch/curve
   kBound,    // they may leave it, up to max_distance (fairing steps)
+  // Projected, then made exactly volume-neutral: the displacement is projected on the null space
+  // of the gradients of the volumes of every label around the vertex (a tet's volume is affine
+  // in one vertex, so this keeps every label's volume to round-off); refused when that takes the
+  // vertex farther than max_distance from the original interface.
+  kProjectKeepVolume,
 };
 
 // How the worst incident quality may change.
 enum class Acceptance {
   kFloor,    // new worst Q >= min(old worst Q, q_floor): moves made for smoothness
   kImprove,  // new worst Q > old worst Q: moves made for quality
+  kRelaxed,  // new worst Q >= 0.9 min(old worst Q, q_floor): tiny volume-correction moves
 };
 
 struct GeomContext {
@@ -62,10 +68,13 @@ struct GeomContext {
 // 4 sqrt(3) A / sum e^2 of its interface triangles) with v at `p`; sets *valid to false when one
 // would be inverted (uncertain orientation counts as inverted; in surface mode, a triangle whose
 // normal turns more than 90 degrees from the input's).
-double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid);
+// `bad`, if given, receives the number of those elements with quality below kBadQuality.
+inline constexpr double kBadQuality = 0.2;  // the paper's first bin, [0, 0.2)
+double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad = nullptr);
 
 // Constrains `p` to v's class: interior unchanged; surface/curve projected or distance-bounded.
-Vec3 ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c);
+// Returns false when no acceptable position exists (kProjectKeepVolume too far off).
+bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, Vec3* out);
 
 // Remark 1: tries x_v + s * d for s = 1, 0.618, 0.618^2, ... (at most `max_shrinks` times),
 // constrained to the class, and applies the first acceptable one. Returns the accepted
@@ -81,6 +90,9 @@ bool ForEachColoured(GeomContext& ctx, const std::function<bool(int32_t)>& want,
 // The exact volume enclosed between a patch's triangles and the origin (signed, eq. (11)),
 // per patch. Used for the volume-preserving correction of AMCF.
 std::vector<double> PatchVolumes(const GeomContext& ctx);
+
+// Per-label volumes (fixed-order sum), indexed by label value.
+std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& mesh);
 
 // Triangle quality 4 sqrt(3) A / sum e^2 (1 for equilateral).
 double TriangleQuality(const Vec3& a, const Vec3& b, const Vec3& c);

@@ -43,49 +43,7 @@ int32_t CurrentPatch(const GeomContext& ctx, int32_t v) {
   return tris.empty() ? -1 : ctx.iface.triangle_patch[tris[0]];
 }
 
-// Per-patch volume correction: moves the free vertices of each patch along the volume gradient
-// g_i = (1/6) sum N_t (origin-independent) so that the patch sweeps back the volume it moved.
 }  // namespace
-
-int64_t PatchVolumeCorrection(GeomContext& ctx, const std::vector<double>& target, int rounds) {
-  auto& pts = ctx.mesh->points;
-  int64_t rejected = 0;
-  for (int r = 0; r < rounds; ++r) {
-    const std::vector<double> vol = PatchVolumes(ctx);
-    std::vector<double> gg(vol.size(), 0.0);
-    std::vector<Vec3> g(pts.size(), Vec3::Zero());
-    std::vector<char> has(pts.size(), 0);
-    for (size_t v = 0; v < pts.size(); ++v) {
-      if (ctx.iface.vertex_class[v] != VertexClass::kSurface) continue;
-      const int32_t pt = CurrentPatch(ctx, int32_t(v));
-      if (pt < 0) continue;
-      Vec3 s = Vec3::Zero();
-      for (int32_t t : ctx.tris_of(int32_t(v))) {
-        const Tri& tr = ctx.iface.triangles[t];
-        s += (pts[tr[1]] - pts[tr[0]]).cross(pts[tr[2]] - pts[tr[0]]);
-      }
-      g[v] = s / 6.0;
-      gg[pt] += g[v].squaredNorm();
-      has[v] = 1;
-    }
-    std::vector<double> lambda(vol.size(), 0.0);
-    bool any = false;
-    for (size_t pt = 0; pt < vol.size(); ++pt) {
-      const double dv = vol[pt] - target[pt];
-      if (gg[pt] > 0 && std::abs(dv) > 1e-15 * (1 + std::abs(target[pt]))) lambda[pt] = dv / gg[pt], any = true;
-    }
-    if (!any) break;
-    std::vector<char> ok(pts.size(), 0);
-    ForEachColoured(ctx, [&](int32_t v) { return has[v] && lambda[CurrentPatch(ctx, v)] != 0; },
-                    [&](int32_t v) {
-                      const Vec3 d = -lambda[CurrentPatch(ctx, v)] * g[v];
-                      ok[v] = TryMove(ctx, v, d, Constraint::kBound, Acceptance::kFloor, 4) > 0;
-                    });
-    for (size_t v = 0; v < pts.size(); ++v)
-      if (has[v] && lambda[CurrentPatch(ctx, int32_t(v))] != 0 && !ok[v]) ++rejected;
-  }
-  return rejected;
-}
 
 StepOutcome PatchFairing(GeomContext& ctx, int iterations, double step) {
   StepOutcome out;
@@ -96,8 +54,8 @@ StepOutcome PatchFairing(GeomContext& ctx, int iterations, double step) {
   std::vector<char> has(n, 0), ok(n, 0);
   int64_t moved = 0, rejected = 0, corr_rejected = 0;
   const double tau = step * ctx.h * ctx.h;
+  const std::map<int32_t, double> vol0 = LabelVolumeMap(*ctx.mesh);
   for (int it = 0; it < iterations; ++it) {
-    const std::vector<double> vol0 = PatchVolumes(ctx);
     // h(t) = sum H_i A_i / sum A_i over each patch's free vertices (paper, after eq. (14)).
     std::vector<double> hsum(ctx.iface.patches.size(), 0.0), asum(ctx.iface.patches.size(), 0.0);
     std::vector<double> H(n, 0.0);
@@ -132,7 +90,7 @@ StepOutcome PatchFairing(GeomContext& ctx, int iterations, double step) {
     for (size_t v = 0; v < n; ++v)
       if (has[v]) ok[v] ? ++moved : ++rejected;
     std::fill(has.begin(), has.end(), 0);
-    corr_rejected += PatchVolumeCorrection(ctx, vol0, 3);
+    corr_rejected += LabelVolumeCorrection(ctx, vol0, 3);
   }
   out.counters["surface_moves"] = moved;
   out.counters["surface_moves_rejected"] = rejected;

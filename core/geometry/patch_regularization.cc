@@ -97,7 +97,7 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
     }
     if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },
                          [&](int32_t v) {
-                           ok[v] = TryMove(ctx, v, disp[v], Constraint::kProject, Acceptance::kFloor) > 0;
+                           ok[v] = TryMove(ctx, v, disp[v], Constraint::kProjectKeepVolume, Acceptance::kFloor) > 0;
                          })) {
       out.cancelled = true;
       break;

@@ -33,10 +33,11 @@ StepOutcome PatchFairing(GeomContext& ctx, int iterations, double step);
 // plane from a quadratic fitting surface; vertices projected back onto the original patch.
 StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, bool local_h);
 
-// Moves surface vertices along the volume gradient of their patch until each patch encloses
-// `target` (per patch, from PatchVolumes) again: the first-order correction that keeps every
-// label's volume. Returns the number of correction moves rejected by the guard.
-int64_t PatchVolumeCorrection(GeomContext& ctx, const std::vector<double>& target, int rounds);
+// Gives every label its `target` volume back (tet meshes): each patch p shifts its free surface
+// vertices by mu_p g_i (g_i the volume gradient (1/6) sum N_t at vertex i), which moves volume
+// mu_p sum |g_i|^2 from lo to hi; the mu_p are the minimum-norm solution of the label balance.
+// Returns the number of correction moves refused by the guard.
+int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>& target, int rounds);
 
 struct InteriorOptions {
   int iterations = 4;

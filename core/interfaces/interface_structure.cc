@@ -6,6 +6,7 @@
 #include <cmath>
 #include <numeric>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 
 namespace tetflow {
@@ -72,13 +73,16 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
 
   // Curve edges: != 2 triangles, two patches, or a fold sharper than the feature angle.
   const double cos_feature = std::cos(feature_angle_deg * M_PI / 180.0);
-  std::vector<std::pair<int32_t, int32_t>> curve_edge_list;
-  // For the corner test: the patch set of each curve edge, as (smallest, largest, count).
-  std::vector<std::array<int32_t, 3>> curve_edge_patches;
+  struct Candidate {
+    uint64_t key;
+    bool feature_only;  // a fold inside one patch (not a label-pair curve)
+    std::array<int32_t, 3> patch_sig;
+  };
+  std::vector<Candidate> cand;
   for (size_t i = 0; i < et.size();) {
     size_t j = i;
     while (j < et.size() && et[j].first == et[i].first) ++j;
-    bool curve = false;
+    bool curve = false, feature_only = false;
     if (j - i != 2) {
       curve = true;
     } else {
@@ -88,12 +92,10 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
       } else {
         const Vec3 na = TriNormal(points, s.triangles[a]), nb = TriNormal(points, s.triangles[b]);
         const double la = na.norm(), lb = nb.norm();
-        if (la > 0 && lb > 0 && na.dot(nb) < cos_feature * la * lb) curve = true;
+        if (la > 0 && lb > 0 && na.dot(nb) < cos_feature * la * lb) curve = feature_only = true;
       }
     }
     if (curve) {
-      s.curve_edges.insert(et[i].first);
-      curve_edge_list.emplace_back(int32_t(et[i].first >> 32), int32_t(et[i].first & 0xffffffffu));
       std::vector<int32_t> ps;
       for (size_t k = i; k < j; ++k) ps.push_back(s.triangle_patch[et[k].second]);
       std::sort(ps.begin(), ps.end());
@@ -101,9 +103,54 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
       // A compact signature of the patch set (hash of the sorted list).
       uint64_t hsh = 1469598103934665603ull;
       for (int32_t p : ps) hsh = (hsh ^ uint64_t(p)) * 1099511628211ull;
-      curve_edge_patches.push_back({int32_t(ps.size()), int32_t(hsh & 0x7fffffff), int32_t(hsh >> 33)});
+      cand.push_back({et[i].first, feature_only,
+                      {int32_t(ps.size()), int32_t(hsh & 0x7fffffff), int32_t(hsh >> 33)}});
     }
     i = j;
+  }
+  // Feature edges found by the angle test alone are noisy on meshes of sampled surfaces (a bumpy
+  // patch has scattered sharp edges): like the feature-graph cleaning of remeshers, dangling
+  // feature chains are pruned, repeatedly, so that only feature curves closing on themselves or
+  // ending on other curves (cube edges ending at cube corners, CAD edges) remain.
+  {
+    absl::flat_hash_map<int32_t, int32_t> degree;
+    for (const Candidate& c : cand) ++degree[int32_t(c.key >> 32)], ++degree[int32_t(c.key & 0xffffffffu)];
+    std::vector<char> alive(cand.size(), 1);
+    absl::flat_hash_map<int32_t, std::vector<int32_t>> at;
+    for (int32_t k = 0; k < int32_t(cand.size()); ++k)
+      if (cand[k].feature_only) {
+        at[int32_t(cand[k].key >> 32)].push_back(k);
+        at[int32_t(cand[k].key & 0xffffffffu)].push_back(k);
+      }
+    std::vector<int32_t> stack;
+    for (int32_t k = 0; k < int32_t(cand.size()); ++k)
+      if (cand[k].feature_only) stack.push_back(k);
+    std::reverse(stack.begin(), stack.end());
+    while (!stack.empty()) {
+      const int32_t k = stack.back();
+      stack.pop_back();
+      if (!alive[k]) continue;
+      const int32_t a = int32_t(cand[k].key >> 32), b = int32_t(cand[k].key & 0xffffffffu);
+      if (degree[a] != 1 && degree[b] != 1) continue;
+      alive[k] = 0;
+      --degree[a], --degree[b];
+      for (int32_t v : {a, b})
+        if (degree[v] == 1)
+          for (int32_t e : at[v])
+            if (alive[e]) stack.push_back(e);
+    }
+    std::vector<Candidate> kept;
+    for (size_t k = 0; k < cand.size(); ++k)
+      if (alive[k]) kept.push_back(cand[k]);
+    cand.swap(kept);
+  }
+  std::vector<std::pair<int32_t, int32_t>> curve_edge_list;
+  // For the corner test: the patch set of each curve edge.
+  std::vector<std::array<int32_t, 3>> curve_edge_patches;
+  for (const Candidate& c : cand) {
+    s.curve_edges.insert(c.key);
+    curve_edge_list.emplace_back(int32_t(c.key >> 32), int32_t(c.key & 0xffffffffu));
+    curve_edge_patches.push_back(c.patch_sig);
   }
 
   // Vertex -> interface triangles and vertex -> curve edges (compressed rows).

@@ -58,7 +58,7 @@ const std::vector<Entry>& Entries() {
         I("outer_iterations", &O::outer_iterations, 1, 1000, "rounds of geometric then topological improvement"),
         B("stop_when_stalled", &O::stop_when_stalled, "stop early when a round no longer raises the worst quality"),
         I("threads", &O::threads, 0, 1024, "worker threads, 0 = all cores; the result is the same for any count"),
-        D("feature_angle", &O::feature_angle, 0, 180, "degrees: an interface edge whose two triangles of one patch bend more than this is a curve (kept sharp)"),
+        D("feature_angle", &O::feature_angle, 0, 180, "degrees: an interface edge whose two triangles of one patch bend more than this is a feature curve (kept sharp; dangling feature chains are pruned). 45 makes mesher noise on sampled surfaces into curves and corners (poly52_small: 1228 fixed vertices instead of its 300 label-pair corners); 70 keeps CAD and cube edges (90 deg)"),
         D("max_interface_distance", &O::max_interface_distance, 0, 10, "how far a surface or curve vertex may move from the input interface, in input mean edge lengths: lower keeps interfaces tight, higher lets fairing work harder"),
         D("max_volume_change", &O::max_volume_change, 0, 0.5, "largest relative volume change allowed per label"),
         B("curve_fairing", &O::curve_fairing, "fair curves by averaged curvature flow, eqs. (2)-(5)"),

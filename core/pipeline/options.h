@@ -18,7 +18,7 @@ struct ImproveOptions {
   int threads = 0;                 // 0 = all cores; the result does not depend on it
 
   // --- interface structure (paper §2.2)
-  double feature_angle = 45.0;     // degrees; sharper edges inside a patch become curves
+  double feature_angle = 70.0;     // degrees; sharper edges inside a patch become curves (dangling chains pruned)
 
   // --- fidelity: how far interfaces may move, how much volume may change
   double max_interface_distance = 0.3;  // in mean edge lengths of the input
@@ -40,7 +40,7 @@ struct ImproveOptions {
   bool local_h = true;                   // Remark 2: local target length h_i
   bool interior_smoothing = true;        // eq. (17)
   int interior_iterations = 4;
-  std::string interior_objective = "worst";  // "paper" (eq. 17 energy) | "worst" (max-min Q) | "paper+worst"
+  std::string interior_objective = "paper+worst";  // "paper" (eq. 17 energy) | "worst" (max-min Q) | "paper+worst"
   bool interior_move_interface = true;   // the quality step also slides surface/curve vertices
   double interior_target_quality = 0.6;  // vertices whose worst incident Q is above are skipped
   double quality_floor = 0.3;            // fairing/regularization never push a vertex's worst Q below min(this, its current worst)

@@ -164,7 +164,9 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   } else {
     ctx.h = stats.edge_length_mean > 0 ? stats.edge_length_mean : 1;
   }
-  ctx.max_distance = options.max_interface_distance * ctx.h;
+  // Vertices are kept within 0.8 of the allowed distance: the triangles between them (what a
+  // Hausdorff check samples) then stay within it too.
+  ctx.max_distance = 0.8 * options.max_interface_distance * ctx.h;
   const std::map<int32_t, double> input_volume = LabelVolumes(mesh);
   const std::vector<Vec3> input_points = mesh.points;
 
@@ -277,7 +279,26 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     prev_bad = stats.q_bins[0];
   }
   if (ctx.cancelled()) return absl::CancelledError("Improve: cancelled; the mesh is valid but partly improved");
-  report("final", result.iterations, 0, nullptr);
+  // Where the worst tets are: the classes of the vertices of the 50 worst (diagnostics).
+  StepOutcome diag;
+  if (!surface_only) {
+    std::vector<std::pair<double, int32_t>> q(mesh.tets.size());
+    for (size_t t = 0; t < mesh.tets.size(); ++t) q[t] = {TetQ(mesh, t), int32_t(t)};
+    const size_t k = std::min<size_t>(50, q.size());
+    std::partial_sort(q.begin(), q.begin() + k, q.end());
+    static const char* kNames[] = {"interior", "surface", "curve", "fixed"};
+    for (size_t i = 0; i < k; ++i) {
+      int on_iface = 0;
+      for (int32_t v : mesh.tets[q[i].second]) {
+        const VertexClass c = ctx.iface.vertex_class[v];
+        diag.counters[absl::StrCat("worst50_", kNames[int(c)], "_vertices")]++;
+        on_iface += c != VertexClass::kInterior;
+      }
+      diag.counters[absl::StrCat("worst50_with_", on_iface, "_interface_vertices")]++;
+    }
+  }
+  diag.max_displacement = MaxDisplacement(input_points, mesh.points);
+  report("final", result.iterations, 0, &diag);
   result.final = stats;
   return result;
 }

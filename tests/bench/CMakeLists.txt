@@ -1,0 +1,3 @@
+# Benchmark binaries: not ctest tests (they print figures on corpus-scale inputs).
+add_executable(engine_bench engine_bench.cc)
+target_link_libraries(engine_bench PRIVATE tetflow_core)
