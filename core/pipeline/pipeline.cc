@@ -15,6 +15,7 @@
 #include "core/interfaces/interface_structure.h"
 #include "core/mesh/adjacency.h"
 #include "core/quality/tet_quality.h"
+#include "core/topology/topology.h"
 
 namespace tetflow {
 namespace {
@@ -269,7 +270,46 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       });
     if (ok && !surface_only && options.interior_smoothing && options.interior_iterations > 0)
       ok = run_step("interior_smoothing", it, [&] { return InteriorSmoothing(ctx, io); });
-    // The topology step (§3.6) is wired in here once core/topology/topology.cc lands.
+    // §3.6: flips and edge removal (the topology engineer's ImproveTopology), then the interface
+    // structure is rebuilt for the new tets. Vertex classes never loosen: a vertex whose class
+    // differs from its input class is fixed from then on.
+    if (ok && !surface_only && options.topology && options.topology_passes > 0) {
+      const auto t0 = Clock::now();
+      TopologyOptions to;
+      to.quality_threshold = options.flip_threshold;
+      to.passes = options.topology_passes;
+      to.coplanar_angle_deg = options.coplanar_angle;
+      to.edge_removal = options.edge_removal;
+      to.interface_flips = options.interface_flips;
+      to.threads = options.threads;
+      double drift = 0;
+      {
+        const auto vol = LabelVolumes(mesh);
+        for (auto [l, v0] : input_volume)
+          if (v0 != 0) drift = std::max(drift, std::abs(vol.at(l) - v0) / std::abs(v0));
+      }
+      to.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - drift);
+      auto tr = ImproveTopology(mesh, ctx.iface, to, ctx.cancelled);
+      if (!tr.ok()) {
+        if (ctx.cancelled()) break;
+        return tr.status();
+      }
+      auto nb = BuildTetNeighbors(mesh);
+      if (!nb.ok()) return nb.status();
+      neighbors = std::move(*nb);
+      auto s2 = BuildInterfaceStructure(mesh, neighbors, options.feature_angle);
+      if (!s2.ok()) return s2.status();
+      for (size_t v = 0; v < mesh.points.size(); ++v)
+        if (s2->vertex_class[v] != input_class[v] || ctx.iface.vertex_class[v] == VertexClass::kFixed)
+          s2->vertex_class[v] = VertexClass::kFixed;
+      ctx.iface = std::move(*s2);
+      ctx.Refresh();
+      stats = ComputeStats(mesh, &neighbors);
+      StepOutcome o;
+      o.counters = tr->counters;
+      report("topology", it, Seconds(t0, Clock::now()), &o);
+      ok = !ctx.cancelled();
+    }
     if (!ok) break;
     if (options.stop_when_stalled && !surface_only && it > 1) {
       const bool better = stats.q_min > prev_qmin + 1e-4 || stats.q_bins[0] < prev_bad;
