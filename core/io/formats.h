@@ -36,6 +36,9 @@ absl::Status ParseGmsh(absl::string_view data, const std::string& path, ParsedMe
 absl::Status ParseVtu(absl::string_view data, const std::string& path, ParsedMesh* out);
 absl::Status ParseVtk(absl::string_view data, const std::string& path, ParsedMesh* out);
 // `face` may be empty (no .face file).
+// Picks the cell-data label array by name (VTU and legacy VTK): the accepted names in order of
+// preference; -1 when none matches.
+int PickLabelArray(const std::vector<std::string>& names);
 absl::Status ParseTetgen(absl::string_view node, const std::string& node_path,
                          absl::string_view ele, const std::string& ele_path,
                          absl::string_view face, const std::string& face_path, ParsedMesh* out);
@@ -43,6 +46,8 @@ absl::Status ParseTetgen(absl::string_view node, const std::string& node_path,
 // Writers.
 std::string WriteMedit(const SegmentedMesh& mesh);
 std::string WriteMeditBinary(const SegmentedMesh& mesh);
+// A given .meshb version (1-4), for tests of every layout.
+std::string WriteMeditBinaryVersion(const SegmentedMesh& mesh, int version);
 std::string WriteGmsh22(const SegmentedMesh& mesh, bool binary);
 std::string WriteGmsh41(const SegmentedMesh& mesh, bool binary);
 absl::StatusOr<std::string> WriteVtu(const SegmentedMesh& mesh, bool binary, bool compress);

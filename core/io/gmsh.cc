@@ -175,6 +175,7 @@ absl::Status GmshReader::Run() {
 }
 
 absl::Status GmshReader::ReadFormat() {
+  sc_.SkipSpace();
   const size_t line = sc_.line();
   const absl::string_view ver = sc_.Word();
   double v = 0;

@@ -76,8 +76,11 @@ absl::Status ReadWholeFile(const std::string& path, std::string* out) {
       used += static_cast<size_t>(n);
     }
     int errnum = 0;
-    gzerror(gz, &errnum);
+    const std::string msg = gzerror(gz, &errnum);
     gzclose(gz);
+    if (errnum != Z_OK)
+      return absl::InvalidArgumentError(absl::StrCat(
+          path, ":byte ", used, " (uncompressed): gzip data is corrupt or truncated: ", msg));
     out->resize(used);
     return absl::OkStatus();
   }

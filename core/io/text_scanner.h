@@ -57,10 +57,15 @@ class TextScanner {
   }
   // The next token without consuming it.
   absl::string_view PeekWord() {
+    const char* save = p_;
+    const size_t save_line = line_;
     SkipSpace();
     const char* s = p_;
     while (s < end_ && !IsSpace(*s)) ++s;
-    return absl::string_view(p_, s - p_);
+    const absl::string_view w(p_, s - p_);
+    p_ = save;
+    line_ = save_line;
+    return w;
   }
 
   // Parses an integer token. On failure returns an error naming what was expected.
