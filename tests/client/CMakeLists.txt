@@ -11,3 +11,18 @@ add_executable(client_lib_test client_lib_test.cc)
 target_link_libraries(client_lib_test PRIVATE tetflow_client tetflow_fake_server GTest::gtest_main)
 add_test(NAME client_lib_test COMMAND client_lib_test)
 set_tests_properties(client_lib_test PROPERTIES LABELS client TIMEOUT 300)
+
+# Against the real server binary (and the CLI): only where both are built.
+if(TARGET tetflow-server)
+  add_executable(client_server_test client_server_test.cc)
+  target_link_libraries(client_server_test PRIVATE tetflow_client tetflow_test_support GTest::gtest_main)
+  target_compile_definitions(client_server_test PRIVATE
+    TETFLOW_SERVER_BINARY="$<TARGET_FILE:tetflow-server>")
+  add_dependencies(client_server_test tetflow-server)
+  if(TARGET tetflow)
+    target_compile_definitions(client_server_test PRIVATE TETFLOW_CLI_BINARY="$<TARGET_FILE:tetflow>")
+    add_dependencies(client_server_test tetflow)
+  endif()
+  add_test(NAME client_server_test COMMAND client_server_test)
+  set_tests_properties(client_server_test PROPERTIES LABELS client TIMEOUT 600)
+endif()

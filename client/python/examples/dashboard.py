@@ -63,15 +63,13 @@ def bar(f, width=20):
     return "█" * n + "·" * (width - n)
 
 
-def render(rows, address, show_all):
+def render(rows, address):
     now = datetime.datetime.now().strftime("%H:%M:%S")
     out = ["\x1b[H\x1b[2J" if sys.stdout.isatty() else "",
            "tetflow dashboard  %s  %s  (%d jobs)\n" % (address, now, len(rows)),
            "%-14s %-18s %-10s %-22s %-24s %-17s %-13s %6s\n" % (
                "job", "name", "state", "progress", "step", "Q min", "dihedral", "time")]
-    for r in rows.values():
-        if not show_all and r.info.done and r.info.state != "RUNNING":
-            continue
+    for r in rows.values():  # jobs seen finishing stay, so their outcome can be read
         q = ("%.3f → %.3f" % (r.q_min0, r.q_min)) if r.q_min0 is not None and r.q_min is not None \
             else ""
         d = "%.1f–%.1f" % r.dih if r.dih and None not in r.dih else ""
@@ -120,7 +118,7 @@ async def main():
                     rows[info.job_id] = Row(info)
                     if not info.done:  # replay this job's events to fill in its figures
                         watchers[info.job_id] = asyncio.ensure_future(watch(info.job_id, 0))
-            render(rows, a.server, a.all)
+            render(rows, a.server)
             if a.once:
                 for w in watchers.values():
                     w.cancel()

@@ -220,18 +220,22 @@ class Client:
                 stream = self.stub.WatchJob(self.pb2.WatchJobRequest(job_id=job_id,
                                                                      after_sequence=last),
                                             metadata=self._metadata)
-                for e in stream:
-                    if e.sequence <= last:
-                        continue  # never hand out an event twice
-                    last = e.sequence
-                    backoff.reset()
-                    backoff.deadline = time.monotonic() + self.retry_seconds
-                    ev = Event.from_proto(e)
-                    yield ev
-                    if ev.terminal:
-                        return
+                try:
+                    for e in stream:
+                        if e.sequence <= last:
+                            continue  # never hand out an event twice
+                        last = e.sequence
+                        backoff.reset()
+                        backoff.deadline = time.monotonic() + self.retry_seconds
+                        ev = Event.from_proto(e)
+                        yield ev
+                        if ev.terminal:
+                            return
+                finally:
+                    stream.cancel()  # the caller stopped early (or we are done): free the call
                 # The stream ended without a terminal event (server shutting down): resume.
-                if self.get(job_id).done and self.get(job_id).last_sequence <= last:
+                info = self.get(job_id)
+                if info.done and info.last_sequence <= last:
                     return
             except grpc.RpcError as e:
                 if e.code() not in RETRY_CODES:
