@@ -64,6 +64,7 @@ absl::Status JobManager::AppendLocked(StoredJob& job, v1::JobEvent event) {
 absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to,
                                           const std::string& reason, absl::Status error) {
   const v1::JobState from = job.job.state();
+  const double ran = from == v1::RUNNING ? SecondsSince(job.job.start_time()) : 0;
   job.job.set_state(to);
   v1::JobEvent ev;
   v1::StateChange* sc = ev.mutable_state_change();
@@ -93,8 +94,7 @@ absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to,
     what += absl::StrFormat(" (attempt %d, queued %.3fs)", job.job.attempts(),
                             SecondsSince(job.job.create_time()));
   if (IsTerminal(to) || (from == v1::RUNNING && to == v1::QUEUED))
-    what += absl::StrFormat(" (ran %.3fs, total %.3fs)", SecondsSince(job.job.start_time()),
-                            SecondsSince(job.job.create_time()));
+    what += absl::StrFormat(" (ran %.3fs, total %.3fs)", ran, SecondsSince(job.job.create_time()));
   if (!error.ok()) what += absl::StrCat(" [", error.ToString(), "]");
   Log(job.job, from, what);
   return absl::OkStatus();

@@ -77,7 +77,7 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
   health->SetServingStatus("", true);
   health->SetServingStatus(kServiceName, true);
   std::fprintf(stderr, "tetflow-server: listening on %s (port %d), data %s, %d running / %d queued max%s%s\n",
-               config.listen.c_str(), s->port_, config.data_dir.c_str(), config.jobs.max_running,
+               s->address().c_str(), s->port_, config.data_dir.c_str(), config.jobs.max_running,
                config.jobs.max_queued, s->auth_.enabled() ? ", token auth" : "",
                config.tls_cert_file.empty() ? "" : ", TLS");
   return s;

@@ -7,6 +7,8 @@
 #include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/health_check_service_interface.h>
 
+#include <google/protobuf/util/message_differencer.h>
+
 #include "core/io/mesh_io.h"
 #include "core/pipeline/options.h"
 #include "core/pipeline/pipeline.h"
@@ -24,6 +26,11 @@ using testing::Ctx;
 using testing::SubmitArgs;
 
 int TwoLabels(int i, int, int) { return i < 2 ? 1 : 2; }
+
+// Field-by-field equality (maps compare as maps; doubles exactly).
+bool Same(const google::protobuf::Message& a, const google::protobuf::Message& b) {
+  return google::protobuf::util::MessageDifferencer::Equals(a, b);
+}
 
 const std::map<std::string, std::string> kFast = {{"outer_iterations", "1"}, {"threads", "1"}};
 // Long enough to be caught RUNNING: many rounds that never stop early.
@@ -109,7 +116,7 @@ TEST_F(ServerTest, SubmitWatchFetchDeleteMatchesALocalRunBitForBit) {
     EXPECT_EQ(e.iteration(), reports[i].iteration);
     v1::QualityStats want;
     StatsToProto(reports[i].stats, &want);
-    EXPECT_EQ(e.stats().SerializeAsString(), want.SerializeAsString()) << "step " << i << " " << e.step();
+    EXPECT_TRUE(Same(e.stats(), want)) << "step " << i << " " << e.step();
     EXPECT_EQ(e.stats().dihedral_histogram_size(), 180);
   }
 
@@ -121,7 +128,7 @@ TEST_F(ServerTest, SubmitWatchFetchDeleteMatchesALocalRunBitForBit) {
   EXPECT_TRUE(testing::SameMesh(fetched, local, &why)) << why;
   v1::QualityStats final_want;
   StatsToProto(r->final, &final_want);
-  EXPECT_EQ(header.final_stats().SerializeAsString(), final_want.SerializeAsString());
+  EXPECT_TRUE(Same(header.final_stats(), final_want));
   EXPECT_EQ(header.job().state(), v1::SUCCEEDED);
   EXPECT_EQ(header.tets(), int64_t(local.tets.size()));
 
@@ -153,7 +160,7 @@ TEST_F(ServerTest, SubmitWatchFetchDeleteMatchesALocalRunBitForBit) {
   ASSERT_TRUE(testing::WatchAll(*stub_, job.job_id(), 0, &replay, "tok-alice").ok());
   ASSERT_EQ(replay.size(), events.size());
   for (size_t i = 0; i < events.size(); ++i)
-    EXPECT_EQ(replay[i].SerializeAsString(), events[i].SerializeAsString());
+    EXPECT_TRUE(Same(replay[i], events[i])) << i;
 
   // Delete: gone everywhere.
   {
@@ -238,7 +245,7 @@ TEST_F(ServerTest, WatchResumesFromTheLastSequenceSeen) {
   ASSERT_EQ(part.size() + rest.size(), full.size());
   for (size_t i = 0; i < full.size(); ++i) {
     const v1::JobEvent& e = i < part.size() ? part[i] : rest[i - part.size()];
-    EXPECT_EQ(e.SerializeAsString(), full[i].SerializeAsString()) << i;
+    EXPECT_TRUE(Same(e, full[i])) << i;
   }
   EXPECT_EQ(full.back().state_change().state(), v1::SUCCEEDED);
 }
@@ -342,12 +349,14 @@ TEST_F(ServerTest, WithoutAValidTokenEverythingButHealthIsUnauthenticated) {
   }
   // Health needs no token.
   auto ch = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
-  grpc::ByteBuffer dummy;
   grpc::ClientContext ctx;
   ctx.set_deadline(std::chrono::system_clock::now() + 10s);
   grpc::GenericStub generic(ch);
-  // grpc.health.v1.HealthCheckRequest{service: ""} is the empty message.
-  grpc::ByteBuffer req;
+  // grpc.health.v1.HealthCheckRequest{service: "tetflow.v1.Tetflow"}, encoded by hand.
+  const std::string svc = "tetflow.v1.Tetflow";
+  const std::string wire = std::string("\x0a") + char(svc.size()) + svc;
+  grpc::Slice slice(wire);
+  grpc::ByteBuffer req(&slice, 1);
   grpc::ByteBuffer resp;
   std::mutex mu;
   std::condition_variable cv;
