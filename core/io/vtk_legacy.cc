@@ -289,7 +289,8 @@ absl::Status VtkReader::Run() {
           const int64_t k = raw[p];
           if (k < 0 || static_cast<uint64_t>(k) > raw.size() - p - 1)
             return sc_.ErrorAt(binary_ ? kw_line : raw_where[p],
-                               absl::StrCat("cell ", i, " has a bad point count ", k));
+                               absl::StrCat("cell ", i, " has a point count of ", k, " but the CELLS size ", b,
+                                            " leaves room for ", raw.size() - p - 1));
           cell_where.push_back(raw_where[p]);
           for (int64_t j = 0; j < k; ++j) cells_.connectivity.push_back(raw[p + 1 + j]);
           cells_.offsets.push_back(static_cast<int64_t>(cells_.connectivity.size()));

@@ -121,7 +121,9 @@ TEST(IoAtomicWrite, TetgenWritesNodeEleAndFace) {
   m.triangle_labels = {5};
   ASSERT_TRUE(WriteMesh(m, dir + "/t.1.node").ok());
   EXPECT_EQ(Listing(dir), (std::vector<std::string>{"t.1.ele", "t.1.face", "t.1.node"}));
-  EXPECT_EQ(Slurp(dir + "/t.1.ele"), "1 4 1\n1 1 2 3 4 1\n");
+  const Tet& t = m.tets[0];
+  EXPECT_EQ(Slurp(dir + "/t.1.ele"),
+            absl::StrCat("1 4 1\n1 ", t[0] + 1, " ", t[1] + 1, " ", t[2] + 1, " ", t[3] + 1, " 1\n"));
   EXPECT_EQ(Slurp(dir + "/t.1.face"), "1 1\n1 1 2 3 5\n");
 }
 

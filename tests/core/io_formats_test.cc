@@ -1,5 +1,7 @@
 // Format details on hand-made files: names and extensions, what each reader keeps and what it
 // reports as ignored, label rules (physical vs elementary tag, label array names), index bases.
+#include <fstream>
+
 #include "absl/strings/str_cat.h"
 #include "core/io/mesh_io.h"
 #include "gmock/gmock.h"
@@ -45,11 +47,11 @@ TEST(IoFormats, SniffsTheFormatOfAnUnknownExtension) {
 
 TEST(IoFormats, MeditIgnoredSectionsAreReported) {
   ReadReport rep;
-  auto m = FromText(
+  const std::string text =
       "MeshVersionFormatted 1\nDimension\n3\n# a comment\nVertices\n4\n0 0 0 1\n1 0 0 0\n0 1 0 0\n"
       "0 0 1 0\nEdges\n1\n1 2 7\nCorners\n2\n1 2\nRidges\n1\n1\nRequiredVertices\n1\n3\n"
-      "Triangles\n1\n1 3 2 12\nTetrahedra\n1\n1 2 3 4 5\nEnd\n",
-      MeshFormat::kMedit, &rep);
+      "Triangles\n1\n1 3 2 12\nTetrahedra\n1\n1 2 3 4 5\nEnd\n";
+  auto m = FromText(text, MeshFormat::kMedit, &rep);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->labels, std::vector<int32_t>{5});
   EXPECT_EQ(m->triangle_labels, std::vector<int32_t>{12});
@@ -58,7 +60,7 @@ TEST(IoFormats, MeditIgnoredSectionsAreReported) {
                                        "Corners: 2 entries ignored (line 14)",
                                        "Ridges: 1 entries ignored (line 17)",
                                        "RequiredVertices: 1 entries ignored (line 20)"));
-  EXPECT_EQ(rep.bytes, 196u);
+  EXPECT_EQ(rep.bytes, text.size());
 }
 
 TEST(IoFormats, NegativeTetIsReorientedAndCounted) {
@@ -125,7 +127,7 @@ TEST(IoFormats, Gmsh41SkipsKnownSectionsKnowingly) {
 TEST(IoFormats, VtkLegacyPicksTheLabelArrayByName) {
   auto m = FromText(
       "# vtk DataFile Version 3.0\nx\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 4 float\n"
-      "0 0 0 1 0 0 0 1 0 0 0 1\nCELLS 2 7\n4 0 1 2 3\n2 0 1\nCELL_TYPES 2\n10 3\n"
+      "0 0 0 1 0 0 0 1 0 0 0 1\nCELLS 2 8\n4 0 1 2 3\n2 0 1\nCELL_TYPES 2\n10 3\n"
       "CELL_DATA 2\nSCALARS CellEntityIds int 1\nLOOKUP_TABLE default\n5 5\n"
       "FIELD FieldData 1\nmaterial 1 2 int\n9 9\n",
       MeshFormat::kVtk);
@@ -166,18 +168,21 @@ TEST(IoFormats, VtuAsciiWithMeditRef) {
 TEST(IoFormats, TetgenZeroBased) {
   const std::string dir = testing::TempDir();
   std::ofstream(dir + "/z.node") << "# comment\n4 3 0 0\n0 0 0 0\n1 1 0 0\n2 0 1 0\n3 0 0 1\n";
-  std::ofstream(dir + "/z.ele") << "1 4 1\n0 0 1 2 3 -3\n";
+  std::ofstream(dir + "/z.ele") << "1 4 1\n0 0 1 2 3 6\n";
   ReadReport rep;
   auto m = ReadMesh(dir + "/z.ele", {}, &rep);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->tets[0], (Tet{0, 1, 2, 3}));
-  // A label < 1 is still rejected by validation: read raw to see it kept.
-  ReadOptions raw;
-  raw.skip_validation = true;
-  std::ofstream(dir + "/z.ele") << "1 4 1\n0 0 1 2 3 6\n";
-  m = ReadMesh(dir + "/z", {MeshFormat::kTetgen, {}, true}, &rep);
-  ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->labels, std::vector<int32_t>{6});
+  // The stem names the pair too; a region attribute < 1 is rejected by validation.
+  std::ofstream(dir + "/z.ele") << "1 4 1\n0 0 1 2 3 -3\n";
+  m = ReadMesh(dir + "/z", {MeshFormat::kTetgen, {}, false}, &rep);
+  EXPECT_EQ(std::string(m.status().message()),
+            dir + "/z.ele:2: tet 1 (line 2): label -3; tet labels must be >= 1 (0 means the exterior)");
+  // Out of range for 0-based numbering.
+  std::ofstream(dir + "/z.ele") << "1 4 1\n0 0 1 2 4 1\n";
+  m = ReadMesh(dir + "/z.node", {}, &rep);
+  EXPECT_EQ(std::string(m.status().message()), dir + "/z.ele:2: vertex index 4 is out of range 0..3");
 }
 
 }  // namespace
