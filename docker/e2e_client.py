@@ -114,11 +114,14 @@ def before_kill(addr, token_file, state_file, input_a, input_b):
         fail("fetched result file is empty")
     log("fetched A as %s (%d bytes)" % (out.name, out.stat().st_size))
 
+    # B runs for a while (max_running is 1), C waits behind it: the kill hits both
     b = c.submit(input_b, name="docker-test B", outer_iterations=2)
-    state = b.info().state
-    log("submitted B: %s (%s); the container is killed next" % (b.job_id, state))
-    json.dump({"A": a.job_id, "A_vertices": nv, "A_tets": nt, "B": b.job_id, "labels": want,
-               "B_state_at_kill": state}, open(state_file, "w"))
+    cj = c.submit(input_a, name="docker-test C", outer_iterations=1)
+    states = {"B": b.info().state, "C": cj.info().state}
+    log("submitted B: %s (%s), C: %s (%s); the container is killed next" % (
+        b.job_id, states["B"], cj.job_id, states["C"]))
+    json.dump({"A": a.job_id, "A_vertices": nv, "A_tets": nt, "B": b.job_id, "C": cj.job_id,
+               "labels": want, "states_at_kill": states}, open(state_file, "w"))
 
 
 def after_restart(addr, token_file, state_file):
@@ -127,19 +130,21 @@ def after_restart(addr, token_file, state_file):
     c = tetflow.Client(addr, token=token, retry_seconds=60)
     listed = {j.job_id: j.info().state for j in c.jobs()}
     log("after restart the server lists %s" % listed)
-    for k in ("A", "B"):
+    for k in ("A", "B", "C"):
         if st[k] not in listed:
             fail("job %s (%s) was lost across the restart" % (k, st[k]))
     nv, nt = check_result(c, st["A"], st["labels"], "A after restart")
     if (nv, nt) != (st["A_vertices"], st["A_tets"]):
         fail("A's result changed across the restart: %s -> %s" % ((st["A_vertices"], st["A_tets"]),
                                                                    (nv, nt)))
-    t = time.monotonic()
-    b = c.job(st["B"])
-    info = b.wait(check=False)
-    log("B (%s at kill) finished %s in %.1f s after the restart, attempts %d" % (
-        st["B_state_at_kill"], info.state, time.monotonic() - t, getattr(info, "attempts", 0) or 0))
-    check_result(c, st["B"], st["labels"], "B after restart")
+    for k in ("B", "C"):
+        t = time.monotonic()
+        info = c.job(st[k]).wait(check=False)
+        was = st["states_at_kill"][k]
+        log("%s (%s when the kill came) ended %s %.1f s later, attempts %d%s" % (
+            k, was, info.state, time.monotonic() - t, info.attempts,
+            " (re-queued and run again)" if info.attempts > 1 else ""))
+        check_result(c, st[k], st["labels"], k + " after restart")
 
 
 if __name__ == "__main__":
