@@ -4,16 +4,17 @@ Python client (client/python, package ``tetflow``) from the host, and checks wha
     python3 docker/e2e_client.py before-kill  ADDR TOKEN_FILE STATE_JSON INPUT_A INPUT_B
     python3 docker/e2e_client.py after-restart ADDR TOKEN_FILE STATE_JSON
 
-before-kill: health and auth (no token -> UNAUTHENTICATED, token -> server info); submits job A
-(INPUT_A), watches it to the end, fetches the result as arrays and as a .mesh file and checks
-it: SUCCEEDED, no inverted tet (server statistics and recomputed from the fetched arrays), the
-same set of material labels as the input, labels' tet counts consistent. Then submits job B
-(INPUT_B) and returns as soon as the server has accepted it (state JSON written), so the caller
-can kill the container while B is queued or running.
+before-kill: auth (no token -> UNAUTHENTICATED, token -> server info); submits job A (INPUT_A),
+watches it to the end, fetches the result as arrays and as a .mesh file and checks it: SUCCEEDED,
+no inverted tet (server statistics and recomputed from the fetched arrays), the same set of
+material labels as the input, per-label tet counts consistent. Then submits job B (INPUT_B, a
+longer one) and job C (queued behind B, the server runs one job at a time) and returns as soon
+as the server has accepted them (state JSON written), so the caller kills the container while
+B runs and C waits.
 
-after-restart: both jobs must still be listed; A still SUCCEEDED with the same result; B is
-watched to a terminal state and must SUCCEED (re-queued by the restarted server) with the same
-checks. Exits non-zero with a message on the first failure.
+after-restart: all three jobs must still be listed; A still SUCCEEDED with the same result; B
+and C are watched to a terminal state and must SUCCEED (B re-queued and run again by the
+restarted server) with the same checks. Exits non-zero with a message on the first failure.
 """
 import json
 import pathlib
