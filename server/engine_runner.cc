@@ -9,10 +9,11 @@
 
 namespace tetflow::server {
 
-JobRunner MakeEngineRunner(JobStore* store) {
-  return [store](v1::Job& job, const StepSink& on_step, const CancelledFn& cancelled,
+JobRunner MakeEngineRunner(JobStore* store, int default_threads) {
+  return [store, default_threads](v1::Job& job, const StepSink& on_step, const CancelledFn& cancelled,
                  std::string* result) -> absl::Status {
     ImproveOptions options;
+    if (default_threads > 0 && job.options().count("threads") == 0) options.threads = default_threads;
     for (const auto& [name, value] : job.options())
       if (absl::Status s = SetOption(options, name, value); !s.ok()) return s;
     auto blob = store->GetBlob(job.job_id(), "input");
@@ -37,7 +38,8 @@ JobRunner MakeEngineRunner(JobStore* store) {
 }
 
 absl::StatusOr<std::unique_ptr<TetflowServer>> StartWithEngine(const ServerConfig& config) {
-  return TetflowServer::Start(config, [](JobStore* s) { return MakeEngineRunner(s); });
+  const int threads = config.job_threads;
+  return TetflowServer::Start(config, [threads](JobStore* s) { return MakeEngineRunner(s, threads); });
 }
 
 }  // namespace tetflow::server

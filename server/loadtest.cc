@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -83,7 +84,8 @@ tetflow::SegmentedMesh Grid(int n) {
 int main(int argc, char** argv) {
   absl::ParseCommandLine(argc, argv);
   const int n_jobs = absl::GetFlag(FLAGS_jobs), n_watch = absl::GetFlag(FLAGS_watchers);
-  const std::string iterations = absl::GetFlag(FLAGS_iterations);
+  const std::map<std::string, std::string> job_options = {
+      {"outer_iterations", absl::GetFlag(FLAGS_iterations)}, {"threads", std::string(1, '1')}};
   std::unique_ptr<tetflow::server::TetflowServer> server;
   std::string address = absl::GetFlag(FLAGS_target);
   char tmpl[] = "/tmp/tetflow-loadtest-XXXXXX";
@@ -132,8 +134,7 @@ int main(int argc, char** argv) {
         auto w = stub->SubmitJob(&ctx, &job);
         v1::SubmitJobRequest r;
         r.mutable_header()->set_request_id(absl::StrCat("load-", round, "-", j, "-", data));
-        (*r.mutable_header()->mutable_options())["outer_iterations"] = iterations;
-        (*r.mutable_header()->mutable_options())["threads"] = "1";
+        r.mutable_header()->mutable_options()->insert(job_options.begin(), job_options.end());
         w->Write(r);
         for (const auto& c : chunks) {
           *r.mutable_chunk() = c;

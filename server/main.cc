@@ -25,6 +25,8 @@ ABSL_FLAG(std::string, tls_key, "", "PEM private key file");
 ABSL_FLAG(std::string, tokens, "",
           "bearer token file, lines 'TOKEN [TENANT]'; when set every call but health needs "
           "'authorization: Bearer TOKEN'");
+ABSL_FLAG(int, job_threads, 0,
+          "engine threads per job when the job does not set option 'threads' (0 = the engine's default, all cores)");
 ABSL_FLAG(bool, quiet, false, "no per-job transition lines on stderr");
 
 int main(int argc, char** argv) {
@@ -45,6 +47,7 @@ int main(int argc, char** argv) {
   c.jobs.max_queued = absl::GetFlag(FLAGS_max_queued);
   c.jobs.time_limit_seconds = absl::GetFlag(FLAGS_job_time_limit);
   c.jobs.log = !absl::GetFlag(FLAGS_quiet);
+  c.job_threads = absl::GetFlag(FLAGS_job_threads);
   c.max_input_bytes = absl::GetFlag(FLAGS_max_input_mb) << 20;
   c.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
   c.tls_key_file = absl::GetFlag(FLAGS_tls_key);

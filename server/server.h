@@ -21,6 +21,7 @@ struct ServerConfig {
   int64_t max_input_bytes = int64_t(4) << 30;
   std::string tls_cert_file, tls_key_file;  // both or neither
   std::string tokens_file;                  // empty = no authentication
+  int job_threads = 0;  // engine threads for a job that does not set option "threads" (0 = engine default)
   TokenAuth auth;                           // used when tokens_file is empty (tests)
 };
 
@@ -56,7 +57,8 @@ class TetflowServer {
 };
 
 // The production runner: input blob -> pipeline::Improve -> result blob.
-JobRunner MakeEngineRunner(JobStore* store);
+// `default_threads` > 0 applies to jobs whose options do not name "threads".
+JobRunner MakeEngineRunner(JobStore* store, int default_threads = 0);
 absl::StatusOr<std::unique_ptr<TetflowServer>> StartWithEngine(const ServerConfig& config);
 
 }  // namespace tetflow::server

@@ -37,6 +37,41 @@ const std::map<std::string, std::string> kFast = {{"outer_iterations", "1"}, {"t
 const std::map<std::string, std::string> kLong = {
     {"outer_iterations", "1000"}, {"stop_when_stalled", "false"}, {"threads", "1"}};
 
+// grpc.health.v1.Health/Check for service tetflow.v1.Tetflow, without a token, over a generic
+// stub (the health proto's C++ stubs are not installed). Returns the serving status (1 SERVING,
+// 2 NOT_SERVING) or -1 when the call failed.
+int HealthStatus(const std::string& address) {
+  auto ch = grpc::CreateChannel(address, grpc::InsecureChannelCredentials());
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  grpc::GenericStub generic(ch);
+  const std::string svc = "tetflow.v1.Tetflow";
+  const std::string wire = std::string("\x0a") + char(svc.size()) + svc;
+  grpc::Slice slice(wire);
+  grpc::ByteBuffer req(&slice, 1);
+  grpc::ByteBuffer resp;
+  std::mutex mu;
+  std::condition_variable cv;
+  bool done = false;
+  grpc::Status hs;
+  generic.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &req, &resp,
+                    [&](grpc::Status st) {
+                      std::lock_guard<std::mutex> l(mu);
+                      hs = st;
+                      done = true;
+                      cv.notify_all();
+                    });
+  std::unique_lock<std::mutex> l(mu);
+  cv.wait(l, [&] { return done; });
+  if (!hs.ok()) return -1;
+  std::vector<grpc::Slice> slices;
+  if (!resp.Dump(&slices).ok()) return -1;
+  std::string bytes;
+  for (auto& x : slices) bytes += std::string(reinterpret_cast<const char*>(x.begin()), x.size());
+  if (bytes.size() != 2 || bytes[0] != '\x08') return -1;
+  return bytes[1];
+}
+
 class ServerTest : public ::testing::Test {
  protected:
   void StartServer(ServerConfig c = {}) {
@@ -348,35 +383,7 @@ TEST_F(ServerTest, WithoutAValidTokenEverythingButHealthIsUnauthenticated) {
     EXPECT_EQ(testing::WatchAll(*stub_, "jx", 0, &ev, token).error_code(), grpc::UNAUTHENTICATED);
   }
   // Health needs no token.
-  auto ch = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
-  grpc::ClientContext ctx;
-  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
-  grpc::GenericStub generic(ch);
-  // grpc.health.v1.HealthCheckRequest{service: "tetflow.v1.Tetflow"}, encoded by hand.
-  const std::string svc = "tetflow.v1.Tetflow";
-  const std::string wire = std::string("\x0a") + char(svc.size()) + svc;
-  grpc::Slice slice(wire);
-  grpc::ByteBuffer req(&slice, 1);
-  grpc::ByteBuffer resp;
-  std::mutex mu;
-  std::condition_variable cv;
-  bool done = false;
-  grpc::Status hs;
-  generic.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &req, &resp,
-                    [&](grpc::Status s) {
-                      std::lock_guard<std::mutex> l(mu);
-                      hs = s;
-                      done = true;
-                      cv.notify_all();
-                    });
-  std::unique_lock<std::mutex> l(mu);
-  cv.wait(l, [&] { return done; });
-  EXPECT_TRUE(hs.ok()) << hs.error_message();
-  std::vector<grpc::Slice> slices;
-  ASSERT_TRUE(resp.Dump(&slices).ok());
-  std::string bytes;
-  for (auto& s : slices) bytes += std::string(reinterpret_cast<const char*>(s.begin()), s.size());
-  EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // status: SERVING
+  EXPECT_EQ(HealthStatus(server_->address()), 1);  // SERVING
 }
 
 TEST_F(ServerTest, AJobIsVisibleOnlyToItsTenant) {
@@ -448,6 +455,27 @@ TEST_F(ServerTest, ListJobsPagesAndFiltersByState) {
   v1::ListJobsResponse resp;
   ASSERT_TRUE(stub_->ListJobs(ctx.get(), r, &resp).ok());
   EXPECT_EQ(resp.jobs_size(), 0);
+}
+
+TEST_F(ServerTest, GracefulShutdownGoesNotServingAndRefusesNewJobs) {
+  StartServer();
+  v1::Job job = Submit(testing::CubeGrid(5, TwoLabels), Args(kLong));
+  WaitRunning(job.job_id());
+  const std::string address = server_->address();
+  std::thread stopper([&] { server_->Shutdown(absl::Seconds(1)); });
+  // During the grace period: NOT_SERVING, and submits are UNAVAILABLE.
+  int health = 1;
+  for (int i = 0; i < 100 && health == 1; ++i) {
+    health = HealthStatus(address);
+    if (health == 1) std::this_thread::sleep_for(10ms);
+  }
+  EXPECT_EQ(health, 2);
+  v1::Job j;
+  grpc::Status s = testing::SubmitMesh(*stub_, testing::CubeGrid(2), Args(), &j);
+  EXPECT_EQ(s.error_code(), grpc::UNAVAILABLE) << s.error_message();
+  stopper.join();
+  // The running job did not finish within the grace period: it is stored QUEUED again.
+  EXPECT_EQ(server_->store().GetJob(job.job_id())->job.state(), v1::QUEUED);
 }
 
 TEST_F(ServerTest, DescribeOptionsListsTheWholeTable) {
