@@ -31,6 +31,9 @@ ABSL_FLAG(int, grid, 3, "each job's mesh: CubeGrid(n), 6 n^3 tets");
 ABSL_FLAG(int, max_running, 2, "server: concurrent jobs");
 ABSL_FLAG(std::string, target, "", "existing server to load (default: start one in-process)");
 ABSL_FLAG(std::string, iterations, "1", "engine outer_iterations per job");
+ABSL_FLAG(int, big_grid, 0,
+          "instead of the load: submit one CubeGrid(n) mesh (n=80: 3.07 M tets) in 1 MiB chunks, "
+          "report the submit time, then delete the job");
 
 namespace {
 
@@ -117,6 +120,36 @@ int main(int argc, char** argv) {
   });
   std::printf("tetflow-loadtest: %s, %d jobs x %d watchers, %d rounds, %zu tets per job\n",
               address.c_str(), n_jobs, n_watch, absl::GetFlag(FLAGS_rounds), mesh.tets.size());
+  if (const int big = absl::GetFlag(FLAGS_big_grid); big > 0) {
+    const tetflow::SegmentedMesh m = Grid(big);
+    const auto t0 = Clock::now();
+    grpc::ClientContext ctx;
+    v1::Job job;
+    auto w = stub->SubmitJob(&ctx, &job);
+    v1::SubmitJobRequest r;
+    (*r.mutable_header()->mutable_options()) = {job_options.begin(), job_options.end()};
+    w->Write(r);
+    int64_t bytes = 0, messages = 0;
+    tetflow::server::ForEachArrayChunk(m, 1 << 20, [&](const v1::MeshChunk& c) {
+      *r.mutable_chunk() = c;
+      bytes += int64_t(r.ByteSizeLong());
+      ++messages;
+      return w->Write(r);
+    });
+    w->WritesDone();
+    grpc::Status st = w->Finish();
+    const double secs = std::chrono::duration<double>(Clock::now() - t0).count();
+    std::printf("big submit: %zu tets, %zu vertices, %lld messages, %.1f MB in %.2f s (%.1f MB/s): %s %s; RSS peak %ld kB\n",
+                m.tets.size(), m.points.size(), (long long)messages, bytes / 1e6, secs, bytes / 1e6 / secs,
+                st.ok() ? "OK" : st.error_message().c_str(), job.job_id().c_str(), RssKb("VmHWM:"));
+    grpc::ClientContext dc;
+    v1::DeleteJobRequest dr;
+    dr.set_job_id(job.job_id());
+    v1::DeleteJobResponse dresp;
+    if (st.ok()) stub->DeleteJob(&dc, dr, &dresp);
+    if (server) server->Shutdown(absl::ZeroDuration());
+    return st.ok() ? 0 : 1;
+  }
   const long rss0 = RssKb("VmRSS:");
   bool all_ok = true;
   for (int round = 1; round <= absl::GetFlag(FLAGS_rounds); ++round) {

@@ -1,5 +1,8 @@
 // The real server (in-process, loopback, real engine) driven through the generated stub.
 #include <chrono>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -476,6 +479,34 @@ TEST_F(ServerTest, GracefulShutdownGoesNotServingAndRefusesNewJobs) {
   stopper.join();
   // The running job did not finish within the grace period: it is stored QUEUED again.
   EXPECT_EQ(server_->store().GetJob(job.job_id())->job.state(), v1::QUEUED);
+}
+
+TEST_F(ServerTest, ServesOverTlsWithTokens) {
+  const std::string dir = testing::TempDir();
+  const std::string cmd = "openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost"
+                          " -addext subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout " + dir +
+                          "/key.pem -out " + dir + "/cert.pem >/dev/null 2>&1";
+  if (std::system(cmd.c_str()) != 0) GTEST_SKIP() << "openssl cannot make a test certificate";
+  ServerConfig c;
+  c.tls_cert_file = dir + "/cert.pem";
+  c.tls_key_file = dir + "/key.pem";
+  StartServer(c);
+  std::ifstream in(dir + "/cert.pem");
+  std::stringstream pem;
+  pem << in.rdbuf();
+  grpc::SslCredentialsOptions ssl;
+  ssl.pem_root_certs = pem.str();
+  auto tls = v1::Tetflow::NewStub(grpc::CreateChannel(server_->address(), grpc::SslCredentials(ssl)));
+  auto ctx = Ctx("tok-alice");
+  v1::ServerInfo info;
+  grpc::Status s = tls->GetServerInfo(ctx.get(), v1::GetServerInfoRequest(), &info);
+  EXPECT_TRUE(s.ok()) << s.error_code() << " " << s.error_message();
+  EXPECT_TRUE(info.auth_required());
+  auto bad = Ctx("");
+  EXPECT_EQ(tls->GetServerInfo(bad.get(), v1::GetServerInfoRequest(), &info).error_code(), grpc::UNAUTHENTICATED);
+  // A plaintext client cannot talk to it.
+  auto plain = Ctx("tok-alice", 5);
+  EXPECT_FALSE(stub_->GetServerInfo(plain.get(), v1::GetServerInfoRequest(), &info).ok());
 }
 
 TEST_F(ServerTest, DescribeOptionsListsTheWholeTable) {
