@@ -22,7 +22,7 @@ services:
     init: true                       # PID 1 forwards SIGTERM and reaps; the server drains on it
     command: ["--tokens=/run/secrets/tetflow_tokens"]   # appended to the image's ENTRYPOINT
     ports:
-      - "127.0.0.1:50051:50051"
+      - "127.0.0.1:${TETFLOW_PORT:-50051}:50051"   # host loopback only
     volumes:
       - tetflow-data:/var/lib/tetflow
     secrets:
