@@ -40,7 +40,7 @@ JobManager::~JobManager() { Shutdown(absl::ZeroDuration()); }
 void JobManager::Log(const v1::Job& job, v1::JobState from, const std::string& what) const {
   if (!options_.log) return;
   std::fprintf(stderr, "tetflow-server: job %s %s -> %s%s%s\n", job.job_id().c_str(),
-               v1::JobState_Name(from).c_str(), v1::JobState_Name(job.state()).c_str(),
+               from == v1::JOB_STATE_UNSPECIFIED ? "new" : v1::JobState_Name(from).c_str(), v1::JobState_Name(job.state()).c_str(),
                what.empty() ? "" : ": ", what.c_str());
 }
 
@@ -151,14 +151,19 @@ absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created) {
   if (int(queue_.size()) >= options_.max_queued)
     return absl::ResourceExhaustedError(absl::StrCat(
         "job queue is full (", queue_.size(), " queued, limit ", options_.max_queued, "): retry later"));
-  job.job.set_state(v1::JOB_STATE_UNSPECIFIED);
+  // Stored QUEUED from the start: should the process die before the first event is written,
+  // the job is still recovered (and run) at the next start.
+  job.job.set_state(v1::QUEUED);
   job.job.set_last_sequence(0);
   SetNow(job.job.mutable_create_time());
   auto stored = store_->CreateJob(job, created);
   if (!stored.ok() || !*created) return stored;
   StoredJob j = *std::move(stored);
-  if (absl::Status s = TransitionLocked(j, v1::QUEUED, "submitted", absl::OkStatus()); !s.ok())
+  j.job.set_state(v1::JOB_STATE_UNSPECIFIED);  // so the event and the log read "new -> QUEUED"
+  if (absl::Status s = TransitionLocked(j, v1::QUEUED, "submitted", absl::OkStatus()); !s.ok()) {
+    store_->DeleteJob(j.job.job_id()).IgnoreError();
     return s;
+  }
   queue_.push_back(j.job.job_id());
   work_cv_.notify_one();
   return j;
