@@ -88,9 +88,19 @@ bool EvalEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c)
   return true;
 }
 
+// The tet (a, b, c, d) of a half that has no other: legal to delete only when its two other
+// faces, (a, c, d) and (b, c, d), have a tet of its own label behind them, so that the interface
+// moves onto them with the same label pair on both sides.
+bool SingleTetHalfRemovable(const MutableMesh& m, int32_t t, int32_t a, int32_t b) {
+  const int ia = LocalIndex(m.tet(t), a), ib = LocalIndex(m.tet(t), b);
+  if (ia < 0 || ib < 0) return false;
+  const int32_t na = m.neighbor(t, ia), nb = m.neighbor(t, ib);
+  return na != kNoTet && nb != kNoTet && m.label(na) == m.label(t) && m.label(nb) == m.label(t);
+}
+
 bool EvalInterfaceEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c) {
   const MutableMesh& m = *ctx.mesh;
-  if (!ctx.interface_flips || !ring.closed || ring.nt < 4) return false;
+  if (!ctx.interface_flips || !ring.closed || ring.nt < 3) return false;
   if (ctx.is_curve_edge(ring.a, ring.b)) return false;
   // Exactly two label changes around the ring, between exactly two labels.
   const int nt = ring.nt;
@@ -104,28 +114,34 @@ bool EvalInterfaceEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Cand
   const int s1 = change[0], s2 = change[1];
   const int32_t l1 = m.label(ring.tets[s1]), l2 = m.label(ring.tets[s2]);
   // Half 1: tets s1..s2-1, polygon verts s1..s2; half 2: tets s2..s1-1+nt, verts s2..s1+nt.
+  // A half of one tet (polygon of 2 vertices) is a flat sliver between the two interface
+  // triangles: it is deleted and the interface moves onto its other two faces.
   const int n1 = s2 - s1 + 1, n2 = nt - (s2 - s1) + 1;
-  if (n1 < 3 || n2 < 3) return false;  // each half keeps at least one triangle
+  if (n1 < 2 || n2 < 2) return false;
   int32_t poly1[kMaxRing + 1], poly2[kMaxRing + 1];
   for (int i = 0; i < n1; ++i) poly1[i] = ring.verts[(s1 + i) % nt];
   for (int i = 0; i < n2; ++i) poly2[i] = ring.verts[(s2 + i) % nt];
   const int32_t a = ring.a, b = ring.b, cc = poly1[0], d = poly1[n1 - 1];
+  if (n1 == 2 && !SingleTetHalfRemovable(m, ring.tets[s1], a, b)) return false;
+  if (n2 == 2 && !SingleTetHalfRemovable(m, ring.tets[s2], a, b)) return false;
   const auto& p = m.points();
   PolygonTriangulation t1, t2;
-  const double q1 = BestTriangulation(p, a, b, poly1, n1, &t1);
-  if (q1 == kRefused) return false;
-  const double q2 = BestTriangulation(p, a, b, poly2, n2, &t2);
-  if (q2 == kRefused) return false;
+  double q1 = 2.0, q2 = 2.0;
+  if (n1 > 2 && (q1 = BestTriangulation(p, a, b, poly1, n1, &t1)) == kRefused) return false;
+  if (n2 > 2 && (q2 = BestTriangulation(p, a, b, poly2, n2, &t2)) == kRefused) return false;
   // Old interface triangles (a, b, c) and (a, b, d), new (a, c, d) and (b, c, d); all seen from
-  // label l1 (a vertex of a half-1 tet on each).
-  const int32_t apex = poly1[t1.apex_of_closing];
-  const SideTriangle tris[4] = {
-      {a, b, cc, poly1[1]}, {a, b, d, poly1[n1 - 2]}, {a, cc, d, apex}, {b, cc, d, apex}};
+  // label l1 (towards a vertex of a half-1 tet, or away from a half-2 one).
+  const bool from2 = n1 == 2;
+  const int32_t apex = from2 ? poly2[t2.apex_of_closing] : poly1[t1.apex_of_closing];
+  const SideTriangle tris[4] = {{a, b, cc, poly1[1]},
+                                {a, b, d, poly1[n1 - 2]},
+                                {a, cc, d, apex, from2},
+                                {b, cc, d, apex, from2}};
   if (!TrianglesCoplanar(ctx, tris, 4)) return false;
-  c->op = Op::kInterfaceEdgeRemoval;
+  c->op = n1 == 2 || n2 == 2 ? Op::kInterfaceSliverRemoval : Op::kInterfaceEdgeRemoval;
   FillOld(ring, c);
-  EmitTriangulation(a, b, poly1, t1, l1, c);
-  EmitTriangulation(a, b, poly2, t2, l2, c);
+  if (n1 > 2) EmitTriangulation(a, b, poly1, t1, l1, c);
+  if (n2 > 2) EmitTriangulation(a, b, poly2, t2, l2, c);
   if (!CheckVolumeBudget(ctx, c)) return false;
   c->min_q = std::min(q1, q2);
   return true;

@@ -23,6 +23,8 @@ const char* OpName(Op op) {
     case Op::kEdgeRemoval: return "edge_removal";
     case Op::kInterfaceEdgeRemoval: return "interface_edge_removal";
     case Op::kBoundaryEdgeRemoval: return "boundary_edge_removal";
+    case Op::kInterfaceSliverRemoval: return "interface_sliver_removal";
+    case Op::kBoundarySliverRemoval: return "boundary_sliver_removal";
   }
   return "?";
 }
@@ -81,7 +83,7 @@ bool TrianglesCoplanar(const FlipContext& ctx, const SideTriangle* tris, int n) 
     v /= len;
     const double side = v.dot(p[tris[i].side] - a);
     if (!(side != 0)) return false;
-    nrm[i] = side > 0 ? v : Vec3(-v);
+    nrm[i] = (side > 0) != tris[i].away ? v : Vec3(-v);
   }
   for (int i = 0; i < n; ++i)
     for (int j = i + 1; j < n; ++j)

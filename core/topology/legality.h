@@ -29,6 +29,8 @@ enum class Op : uint8_t {
   kEdgeRemoval,            // interior edge, ring of >= 5 tets
   kInterfaceEdgeRemoval,   // edge on an interface between two labels (Fig. 6)
   kBoundaryEdgeRemoval,    // exterior boundary edge, ring of >= 3 tets
+  kInterfaceSliverRemoval, // interface edge removal where one half is a single flat tet
+  kBoundarySliverRemoval,  // a flat tet with two coplanar exterior faces deleted
 };
 const char* OpName(Op op);
 
@@ -44,6 +46,8 @@ struct Candidate {
   int n_vol = 0;
   std::array<int32_t, 2> vol_label;
   std::array<double, 2> vol_delta;
+  // Outer faces left uncovered become exterior (MutableMesh::Replace).
+  bool uncovered_become_exterior = false;
 };
 
 // Cumulative per-label volume change against a budget of `relative` x the label's input
@@ -80,6 +84,7 @@ struct FlipContext {
 // side whose label we look from; the normal is taken pointing towards `side`.
 struct SideTriangle {
   int32_t p, q, r, side;
+  bool away = false;  // the normal points away from `side` instead
 };
 
 // True when every pair of the triangles' side-oriented normals makes an angle within the

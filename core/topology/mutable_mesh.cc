@@ -45,8 +45,9 @@ absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh) {
 }
 
 absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet* new_tets,
-                                  const int32_t* new_labels, int n_new, int32_t* out_slots) {
-  if (n_old > kMaxOld || n_new > kMaxNew || n_old <= 0 || n_new <= 0)
+                                  const int32_t* new_labels, int n_new, int32_t* out_slots,
+                                  bool uncovered_become_exterior) {
+  if (n_old > kMaxOld || n_new > kMaxNew || n_old <= 0 || n_new < 0)
     return absl::InternalError(
         absl::StrFormat("topology: cavity of %d -> %d tets out of range", n_old, n_new));
   // Outer faces of the cavity with their outer neighbour and that neighbour's face index.
@@ -107,7 +108,8 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
       }
     }
   for (int k = 0; k < n_outer; ++k)
-    if (outer[k].tet != kNoTet && outer[k].used != 1)
+    if (outer[k].tet != kNoTet && outer[k].used != 1 &&
+        !(uncovered_become_exterior && outer[k].used == 0))
       return absl::InternalError(absl::StrFormat(
           "topology: new tets cover the cavity's outer face (%d %d %d) %d times (want 1)",
           outer[k].key[0], outer[k].key[1], outer[k].key[2], outer[k].used));
@@ -128,6 +130,8 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
       alive_.push_back(0);
     }
   }
+  for (int k = 0; k < n_outer; ++k)
+    if (outer[k].tet != kNoTet && outer[k].used == 0) nbr_[outer[k].tet][outer[k].face] = kNoTet;
   for (int i = n_new; i < n_old; ++i) {
     alive_[old_tets[i]] = 0;
     nbr_[old_tets[i]] = {kNoTet, kNoTet, kNoTet, kNoTet};

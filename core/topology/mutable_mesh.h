@@ -43,9 +43,12 @@ class MutableMesh {
   // faces (which keep their outer neighbours); faces matching no outer face with a neighbour
   // are exterior boundary. Fails (without changing anything) when an outer face with a
   // neighbour is not covered exactly once, i.e. the new tets do not fill the cavity.
-  // `out_slots`, if given, receives the slots of the new tets.
+  // With `uncovered_become_exterior`, an outer face that no new tet covers becomes exterior
+  // boundary of its outer neighbour instead (a flat sliver on the boundary deleted; `new_tets`
+  // may then be empty). `out_slots`, if given, receives the slots of the new tets.
   absl::Status Replace(const int32_t* old_tets, int n_old, const Tet* new_tets,
-                       const int32_t* new_labels, int n_new, int32_t* out_slots = nullptr);
+                       const int32_t* new_labels, int n_new, int32_t* out_slots = nullptr,
+                       bool uncovered_become_exterior = false);
 
   // Checks that the adjacency is symmetric and that neighbours share the face (tests).
   absl::Status CheckConsistency() const;

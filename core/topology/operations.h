@@ -28,13 +28,23 @@ bool EvalFlip22(const FlipContext& ctx, const EdgeRing& ring, Candidate* c);
 // Shewchuk's edge removal (edge_removal.cc): the ring around the edge replaced by the best
 // (max-min Q) triangulation of its link polygon, by dynamic programming.
 //   - interior edge, one label, ring of >= 5 tets (3 and 4 are the flips above);
-//   - interface edge (Fig. 6): two labels in two contiguous halves of >= 2 tets each, the two
+//   - interface edge (Fig. 6): two labels in two contiguous halves, the two
 //     interface triangles coplanar, the new two (on the new edge between the halves' ends)
-//     coplanar with them; each half is triangulated on its own;
+//     coplanar with them; each half is triangulated on its own. A half of a single tet is a
+//     flat sliver between the two interface triangles: it is deleted (op
+//     kInterfaceSliverRemoval) when the tets behind its other two faces have its label;
 //   - exterior boundary edge, one label, open ring of >= 3 tets (2 is the 2-2 flip).
 bool EvalEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c);
 bool EvalInterfaceEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c);
 bool EvalBoundaryEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c);
+
+// A flat tet of an exterior boundary edge of valence 1 (its two exterior faces coplanar)
+// deleted, its two other faces becoming exterior; legal only when the tets behind those have
+// its label (sliver_removal.cc). Costs the tet's volume from the label's budget.
+bool EvalBoundarySliverRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c);
+
+// True when tet t's faces opposite a and opposite b both have a tet of t's label behind them.
+bool SingleTetHalfRemovable(const MutableMesh& m, int32_t t, int32_t a, int32_t b);
 
 // Max-min triangulation of the polygon poly[0..n-1] (ring order, counter-clockwise seen from
 // b), each triangle (p, q, r) making the tets (p, q, r, b) and (p, r, q, a). Returns the worst

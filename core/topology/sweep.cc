@@ -1,5 +1,7 @@
 #include "core/topology/sweep.h"
 
+#include <vector>
+
 #include "absl/strings/str_format.h"
 #include "core/topology/edge_ring.h"
 #include "core/topology/operations.h"
@@ -13,7 +15,10 @@ void BestOperation(const FlipContext& ctx, int32_t t, Candidate* best) {
   Candidate c;
   auto consider = [&](bool ok) {
     if (ok && c.min_q > best->min_q) *best = c;
+    c.uncovered_become_exterior = false;
+    c.n_vol = 0;
   };
+  c.uncovered_become_exterior = false;
   for (int f = 0; f < 4; ++f) consider(EvalFlip23(ctx, t, f, &c));
   EdgeRing ring;
   for (const auto& e : kTetEdges) {
@@ -27,6 +32,8 @@ void BestOperation(const FlipContext& ctx, int32_t t, Candidate* best) {
       } else {
         consider(EvalInterfaceEdgeRemoval(ctx, ring, &c));
       }
+    } else if (ring.nt == 1) {
+      consider(EvalBoundarySliverRemoval(ctx, ring, &c));
     } else if (ring.nt == 2) {
       consider(EvalFlip22(ctx, ring, &c));
     } else {
@@ -40,29 +47,59 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
                        std::map<std::string, int64_t>& counters) {
   ctx.mesh = &m;
   ctx.budget = &budget;
-  int64_t attempts = 0;
+  int64_t attempts = 0, skipped = 0;
   Candidate best;
   for (Op op : {Op::kFlip23, Op::kFlip32, Op::kFlip44, Op::kFlip22, Op::kEdgeRemoval,
-                Op::kInterfaceEdgeRemoval, Op::kBoundaryEdgeRemoval})
+                Op::kInterfaceEdgeRemoval, Op::kBoundaryEdgeRemoval, Op::kInterfaceSliverRemoval,
+                Op::kBoundarySliverRemoval})
     counters[OpName(op)] += 0;
   counters["passes"] = 0;
+  // Every operation a tet can take part in removes one of its faces or edges, so it involves
+  // only tets containing two or more of its vertices, and vertices never move: a tet whose
+  // evaluation found nothing need not be evaluated again until a later operation touches one
+  // of its vertices. `vertex_stamp` is the number of the last operation whose cavity had the
+  // vertex; `tried_at[t]` the operation count when t was last evaluated in vain (-1: never).
+  // (The volume budget is the one other input; it only shrinks towards refusing, except when
+  // opposite wedges cancel, which this ignores.)
+  int64_t ops = 0;
+  std::vector<int64_t> vertex_stamp(m.points().size(), 0);
+  std::vector<int64_t> tried_at(m.num_slots(), -1);
+  std::array<int32_t, kMaxNew> slots;
   for (int pass = 1; pass <= options.passes; ++pass) {
     int64_t done = 0;
     const int32_t n = m.num_slots();
     for (int32_t t = 0; t < n; ++t) {
       if (!m.alive(t) || !(m.quality(t) < options.quality_threshold)) continue;
+      if (tried_at[t] >= 0) {
+        const Tet& v = m.tet(t);
+        if (vertex_stamp[v[0]] <= tried_at[t] && vertex_stamp[v[1]] <= tried_at[t] &&
+            vertex_stamp[v[2]] <= tried_at[t] && vertex_stamp[v[3]] <= tried_at[t]) {
+          ++skipped;
+          continue;
+        }
+      }
       if ((attempts++ & 63) == 0 && cancelled && cancelled()) {
         counters["attempts"] += attempts;
+        counters["skipped"] += skipped;
         return absl::CancelledError(
             absl::StrFormat("topology: cancelled in pass %d at tet slot %d", pass, t));
       }
       BestOperation(ctx, t, &best);
-      if (best.op == Op::kNone || !(best.min_q > m.quality(t))) continue;
+      if (best.op == Op::kNone || !(best.min_q > m.quality(t))) {
+        tried_at[t] = ops;
+        continue;
+      }
+      ++ops;
+      for (int i = 0; i < best.n_old; ++i)
+        for (int32_t v : m.tet(best.old_tets[i])) vertex_stamp[v] = ops;
       absl::Status s = m.Replace(best.old_tets.data(), best.n_old, best.new_tets.data(),
-                                 best.new_labels.data(), best.n_new);
+                                 best.new_labels.data(), best.n_new, slots.data(),
+                                 best.uncovered_become_exterior);
       if (!s.ok())
         return absl::InternalError(absl::StrFormat("topology: %s at tet slot %d in pass %d: %s",
                                                    OpName(best.op), t, pass, s.message()));
+      if (static_cast<size_t>(m.num_slots()) > tried_at.size()) tried_at.resize(m.num_slots(), -1);
+      for (int i = 0; i < best.n_new; ++i) tried_at[slots[i]] = -1;
       for (int i = 0; i < best.n_vol; ++i) budget.Apply(best.vol_label[i], best.vol_delta[i]);
       ++counters[OpName(best.op)];
       ++done;
@@ -71,6 +108,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
     if (done == 0) break;
   }
   counters["attempts"] += attempts;
+  counters["skipped"] += skipped;
   return absl::OkStatus();
 }
 

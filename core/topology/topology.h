@@ -27,8 +27,11 @@ struct TopologyOptions {
 
 struct TopologyReport {
   // Operations done: "flip23", "flip32", "flip44", "flip22", "edge_removal",
-  // "interface_edge_removal", "boundary_edge_removal"; "attempts" (bad tets examined),
-  // "passes" (sweeps run), "tets_before", "tets_after".
+  // "interface_edge_removal", "boundary_edge_removal", "interface_sliver_removal" (a flat tet
+  // between two coplanar interface triangles given to the other label), "boundary_sliver_removal"
+  // (a flat tet with two coplanar exterior faces deleted); "attempts" (bad tets examined),
+  // "skipped" (bad tets not re-examined: nothing changed at their vertices since they were
+  // examined in vain), "passes" (sweeps run), "tets_before", "tets_after".
   std::map<std::string, int64_t> counters;
   // Net volume change per label (new - input), from the operations that moved an interface.
   std::map<int32_t, double> volume_change;
