@@ -260,7 +260,7 @@ TEST_F(ClientServer, CliVerbsAndExitCodes) {
   EXPECT_EQ(RunCli("list --server " + server_->address()), 5);             // no token: kServerError
   EXPECT_EQ(RunCli("list --server 127.0.0.1:1 --retry-seconds 0.2"), 5);   // unreachable
   EXPECT_EQ(RunCli("get nope" + conn), 3);                                 // unknown job
-  ASSERT_EQ(RunCli("submit " + in + conn + " --outer-iterations 1000 --stop-when-stalled false", &out), 0);
+  ASSERT_EQ(RunCli("submit " + in + conn + " --outer-iterations 1000 --stop-when-stalled=false", &out), 0);
   const std::string long_id = out.substr(0, out.find('\n'));
   EXPECT_EQ(RunCli("cancel " + long_id + conn), 0);
   EXPECT_EQ(RunCli("watch " + long_id + conn), 7);                         // kJobCancelled

@@ -164,9 +164,17 @@ int ExitCodeForJob(const std::string& verb, const v1::Job& job) {
 }
 
 std::string StepLine(const v1::StepEvent& st) {
-  return absl::StrFormat("%-22s it %d  %s  dV %.2e  %.2fs", st.step(), st.iteration(),
-                         StatsOneLine(client::StatsFromProto(st.stats())), st.max_volume_drift(),
-                         st.elapsed_seconds());
+  return absl::StrCat(absl::StrFormat("[%2d] %-22s %7.2fs ", st.iteration(), st.step(), st.step_seconds()),
+                      StatsOneLine(client::StatsFromProto(st.stats())),
+                      absl::StrFormat("  dV %.2e  disp %.3g", st.max_volume_drift(), st.max_displacement()));
+}
+
+nlohmann::json StepToJson(const v1::StepEvent& st) {
+  nlohmann::json j = StepReportToJson(client::StepFromProto(st));
+  for (const char* k : {"max_interface_distance_over_h", "surface_only", "triangle_q_min",
+                        "triangle_q_avg", "triangle_angle_min", "triangle_angle_max"})
+    j.erase(k);
+  return j;
 }
 
 namespace {
@@ -276,10 +284,12 @@ void DrawBar(double f, const std::string& text) {
 }  // namespace
 
 absl::StatusOr<v1::Job> WatchAndPrint(client::Client& c, const std::string& job_id, bool json,
-                                      int64_t after_sequence) {
-  const bool bar = !json && isatty(fileno(stderr));
+                                      int64_t after_sequence, WatchStyle style, bool quiet,
+                                      int* steps, int* rounds) {
+  const bool tty = isatty(fileno(stderr));
+  const bool bar = !quiet && tty && !(json && style == WatchStyle::kWatch);
   int outer = 0;
-  if (bar) {
+  if (!quiet) {
     auto job = c.GetJob(job_id);
     if (!job.ok()) return job.status();
     auto it = job->options().find("outer_iterations");
@@ -292,30 +302,57 @@ absl::StatusOr<v1::Job> WatchAndPrint(client::Client& c, const std::string& job_
     }
   }
   bool bar_drawn = false;
+  int nsteps = 0, nrounds = 0;
   auto r = c.Wait(
       job_id,
       [&](const v1::JobEvent& e) {
         if (bar_drawn) std::fprintf(stderr, "\r%*s\r", 80, "");  // clear the bar for the line
-        if (json) {
-          std::cout << EventToJson(e).dump() << std::endl;
+        if (e.has_step()) {
+          ++nsteps;
+          nrounds = std::max(nrounds, e.step().iteration());
+        }
+        if (style == WatchStyle::kWatch) {
+          if (json) {
+            std::cout << EventToJson(e).dump() << std::endl;
+          } else if (e.has_step()) {
+            std::cout << StepLine(e.step()) << std::endl;
+          } else {
+            std::cout << "# " << client::StateName(e.state_change().state())
+                      << (e.state_change().reason().empty() ? "" : ": ")
+                      << e.state_change().reason() << std::endl;
+          }
         } else if (e.has_step()) {
-          std::cout << StepLine(e.step()) << std::endl;
-        } else {
-          std::cout << "# " << client::StateName(e.state_change().state())
-                    << (e.state_change().reason().empty() ? "" : ": ") << e.state_change().reason()
-                    << std::endl;
+          std::cout << (json ? StepToJson(e.step()).dump() : StepLine(e.step())) << std::endl;
         }
         if (bar && e.has_step()) {
           DrawBar(Fraction(e.step(), outer),
                   absl::StrFormat("%s it %d Qmin %.3f", e.step().step(), e.step().iteration(),
                                   e.step().stats().q_min()));
           bar_drawn = true;
+        } else if (!quiet && !tty && style == WatchStyle::kImprove && e.has_step()) {
+          std::fprintf(stderr, "[round %d/%d] %s done, %.1fs elapsed\n", e.step().iteration(),
+                       outer, e.step().step().c_str(), e.step().elapsed_seconds());
         }
         return true;
       },
       after_sequence);
   if (bar_drawn) std::fprintf(stderr, "\r%*s\r", 80, "");
+  if (steps) *steps = nsteps;
+  if (rounds) *rounds = nrounds;
   return r;
+}
+
+absl::StatusOr<ParsedArgs> ReparseWithServerBooleans(client::Client& c,
+                                                     const std::vector<std::string>& args,
+                                                     std::vector<std::string> booleans) {
+  auto opts = c.DescribeOptions();
+  if (!opts.ok()) return opts.status();
+  for (const auto& o : opts->options()) {
+    if (o.type() != v1::OptionDescription::BOOL) continue;
+    booleans.push_back(o.name());
+    booleans.push_back(absl::StrReplaceAll(o.name(), {{"_", "-"}}));
+  }
+  return ParseArgs(args, RemoteBooleanFlags(booleans));
 }
 
 }  // namespace tetflow::cli

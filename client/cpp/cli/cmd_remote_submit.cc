@@ -10,25 +10,32 @@ namespace tetflow::cli {
 namespace {
 
 int RunSubmit(const std::vector<std::string>& args) {
-  ParsedArgs p = ParseArgs(args, RemoteBooleanFlags({"read-locally", "watch"}));
-  if (p.has("help") || p.positional.size() != 1) {
-    std::fprintf(p.has("help") ? stdout : stderr,
+  const std::vector<std::string> booleans = {"read-locally", "watch"};
+  ParsedArgs p = ParseArgs(args, RemoteBooleanFlags(booleans));
+  auto usage = [&](bool help) {
+    std::fprintf(help ? stdout : stderr,
                  "usage: tetflow submit FILE --server ADDR [--name N] [--request-id R] "
                  "[--format F] [--read-locally] [--watch] [--json] [--OPTION VALUE | --set "
                  "OPTION=VALUE ...]\n%s",
                  ConnectionUsage());
-    return p.has("help") ? kOk : kUsage;
-  }
-  const std::string& path = p.positional[0];
+    return help ? kOk : kUsage;
+  };
+  if (p.has("help")) return usage(true);
+  if (p.positional.empty()) return usage(false);
+  int rc = kOk;
+  auto c = ConnectFromArgs(p, "submit", &rc);
+  if (!c) return rc;
+  auto reparsed = ReparseWithServerBooleans(*c, args, booleans);  // `--topology IN`: IN stays
+  if (!reparsed.ok()) return ReportError("submit", reparsed.status());
+  p = std::move(*reparsed);
+  if (p.positional.size() != 1) return usage(false);
+  const std::string path = p.positional[0];
   if (access(path.c_str(), R_OK) != 0) {
     std::fprintf(stderr, "tetflow submit: %s: cannot read\n", path.c_str());
     return kIoError;
   }
   auto opts = EngineOptionsFromArgs(p, {"name", "request-id", "format", "read-locally", "watch"});
   if (!opts.ok()) return ReportError("submit", opts.status());
-  int rc = kOk;
-  auto c = ConnectFromArgs(p, "submit", &rc);
-  if (!c) return rc;
   client::SubmitOptions so;
   so.engine_options = *opts;
   so.name = p.get("name");

@@ -44,13 +44,30 @@ int ReportError(const std::string& verb, const absl::Status& s);
 // 0 for SUCCEEDED, kJobFailed / kJobCancelled (with the reason on stderr) otherwise.
 int ExitCodeForJob(const std::string& verb, const v1::Job& job);
 
-// Watches `job_id` to its end, printing one line per step (or one JSON object per event with
-// `json`) to stdout and, when stderr is a terminal, a progress bar there. Returns the final job.
-absl::StatusOr<v1::Job> WatchAndPrint(client::Client& c, const std::string& job_id, bool json,
-                                      int64_t after_sequence = 0);
+// How WatchAndPrint() prints.
+enum class WatchStyle {
+  kWatch,    // `watch`: state changes too ("# RUNNING: started"); --json: EventToJson per event
+  kImprove,  // `improve --server`: what the local `improve` prints (step lines / StepReportToJson)
+};
 
-// The human line of a step event; JSON of an event or of a job.
+// Watches `job_id` to its end, printing one line per step (or one JSON object per line with
+// `json`) to stdout and, unless `quiet`, progress on stderr (a bar on a terminal). Returns the
+// final job; `steps` (if given) receives the number of step events seen.
+absl::StatusOr<v1::Job> WatchAndPrint(client::Client& c, const std::string& job_id, bool json,
+                                      int64_t after_sequence = 0,
+                                      WatchStyle style = WatchStyle::kWatch, bool quiet = false,
+                                      int* steps = nullptr, int* rounds = nullptr);
+
+// Parses `args` again with the server's boolean engine options as boolean flags (so that
+// `--topology IN OUT` does not take IN as the value). Fails as DescribeOptions fails.
+absl::StatusOr<ParsedArgs> ReparseWithServerBooleans(client::Client& c, const std::vector<std::string>& args,
+                                     std::vector<std::string> booleans);
+
+// The human line of a step event: the local `improve` line ("[ 1] patch_fairing   0.12s Q min
+// ... dV ... disp ..."), without the interface distance, which the wire does not carry.
 std::string StepLine(const v1::StepEvent& step);
+// StepReportToJson of the event, without the keys the wire does not carry.
+nlohmann::json StepToJson(const v1::StepEvent& step);
 nlohmann::json EventToJson(const v1::JobEvent& e);
 nlohmann::json JobToJson(const v1::Job& j);
 std::string JobLine(const v1::Job& j);  // one line of `list`

@@ -93,6 +93,20 @@ v1::QualityStats StatsToProto(const QualityStats& s) {
   return p;
 }
 
+StepReport StepFromProto(const v1::StepEvent& e) {
+  StepReport r;
+  r.step = e.step();
+  r.iteration = e.iteration();
+  r.elapsed_seconds = e.elapsed_seconds();
+  r.step_seconds = e.step_seconds();
+  r.stats = StatsFromProto(e.stats());
+  for (const auto& [label, d] : e.volume_drift()) r.volume_drift[label] = d;
+  r.max_volume_drift = e.max_volume_drift();
+  r.max_displacement = e.max_displacement();
+  for (const auto& [k, v] : e.counters()) r.counters[k] = v;
+  return r;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Backoff
 

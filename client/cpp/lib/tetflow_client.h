@@ -23,6 +23,7 @@
 #include "absl/status/statusor.h"
 #include "core/io/mesh_io.h"
 #include "core/mesh/segmented_mesh.h"
+#include "core/pipeline/pipeline.h"
 #include "core/quality/stats.h"
 #include "tetflow/v1/tetflow.grpc.pb.h"
 #include "tetflow/v1/tetflow.pb.h"
@@ -61,6 +62,8 @@ struct FetchedMesh {
 // Statistics between the wire and core (the same record core/quality computes).
 QualityStats StatsFromProto(const v1::QualityStats& p);
 v1::QualityStats StatsToProto(const QualityStats& s);
+// A step event as the engine's StepReport (the fields the wire carries; the others stay 0).
+StepReport StepFromProto(const v1::StepEvent& e);
 
 bool IsTerminal(v1::JobState s);
 std::string StateName(v1::JobState s);  // "QUEUED", "RUNNING", ...

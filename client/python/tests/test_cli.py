@@ -43,7 +43,7 @@ def test_python_cli_submit_watch_get_list_delete(server, token_file, mesh_file, 
     assert steps[0]["step"] == "input" and "Q_min" in steps[0]["stats"]
     p = py_cli("watch", job, *conn)  # the human form: one line per step
     assert p.returncode == 0
-    assert sum(1 for l in p.stdout.splitlines() if "Qmin" in l) == len(steps)
+    assert sum(1 for l in p.stdout.splitlines() if "Q min" in l) == len(steps)
     out = tmp_path / "out.vtu"
     p = py_cli("get", job, out, *conn)
     assert p.returncode == 0, p.stderr
@@ -86,7 +86,9 @@ def test_python_improve_in_one_go(server, token_file, mesh_file, tmp_path):
     p = py_cli("improve", mesh_file, out, "--server", server.address, "--token-file", token_file,
                "--set", "outer_iterations=1")
     assert p.returncode == 0, p.stderr
-    assert "final" in p.stdout and "result (" in p.stdout
+    lines = p.stdout.splitlines()  # one line per step, as the local `improve`
+    assert "input" in lines[0] and "final" in lines[-1] and all("Q min" in l for l in lines)
+    assert "tetflow: wrote %s" % out in p.stderr
     assert out.stat().st_size > 0
 
 
@@ -111,10 +113,22 @@ def test_cpp_cli_remote_verbs(server, token_file, mesh_file, tmp_path):
         if a["type"] == "step":
             assert a["step"] == b["step"]
             assert a["stats"]["Q_min"] == pytest.approx(b["stats"]["Q_min"])
-    out = tmp_path / "improved.mesh"
-    p = run("improve-remote", mesh_file, out, *conn, "--outer-iterations", "1")
-    assert p.returncode == 0, p.stderr
-    assert out.stat().st_size > 0
+    # The human form is the same text from both clients.
+    p = run("watch", job, *conn)
+    assert p.returncode == 0
+    assert p.stdout == py_cli("watch", job, *conn).stdout
+    # improve in one go: the same step lines from both clients (stats are deterministic), the
+    # same closing line on stderr.
+    outs = {}
+    for who in ("cpp", "py"):
+        out = tmp_path / ("improved-%s.mesh" % who)
+        args = ("improve-remote", mesh_file, out, *conn, "--outer-iterations", "1")
+        p = run(*args) if who == "cpp" else py_cli(*args)
+        assert p.returncode == 0, p.stderr
+        assert out.stat().st_size > 0
+        assert "tetflow: wrote %s (" % out in p.stderr
+        outs[who] = [l.split("s Q min")[1] for l in p.stdout.splitlines()]  # drop the timings
+    assert outs["cpp"] == outs["py"] and len(outs["cpp"]) >= 2
     p = run("submit", mesh_file, *conn, "--outer-iterations", "0")
     assert p.returncode == 3 and "outer_iterations" in p.stderr
     p = run("list", "--server", server.address)

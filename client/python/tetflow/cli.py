@@ -80,17 +80,22 @@ def _print_event(ev, as_json):
         print("# %s%s%s" % (ev.state, ": " if ev.reason else "", ev.reason), flush=True)
 
 
-def _watch(client, job_id, as_json, after=0):
+def _watch(client, job_id, as_json, after=0, improve=False, quiet=False):
+    """Prints the job's events (``improve``: only the steps, as the local `improve`)."""
     from .client import raise_for_state
     bar = None
-    if not as_json and sys.stderr.isatty():
+    if not quiet and not (as_json and not improve) and sys.stderr.isatty():
         from tqdm import tqdm
         bar = tqdm(total=None, unit="step", file=sys.stderr, leave=False)
     try:
         for ev in client.events(job_id, after):
             if bar is not None:
                 bar.clear()
-            _print_event(ev, as_json)
+            if not improve:
+                _print_event(ev, as_json)
+            elif ev.kind == "step":
+                print(json.dumps(convert.step_json(ev)) if as_json else convert.one_line(ev),
+                      flush=True)
             if bar is not None and ev.kind == "step":
                 bar.update(1)
                 bar.set_postfix_str("%s it %d Qmin %.3f" % (ev.step, ev.iteration,
@@ -196,17 +201,16 @@ def cmd_improve(a, extra):
         return _fail("improve", "%s: cannot read" % a.input, IO_ERROR)
     c = _connect(a)
     job = c.submit(a.input, name=a.name or "", format=a.format, options=_engine_options(extra, a.set))
-    if not a.json:
+    if not a.quiet:
         print("tetflow improve: job %s on %s" % (job.job_id, c.address), file=sys.stderr)
-    info = _watch(c, job.job_id, a.json)
+    info = _watch(c, job.job_id, a.json, improve=True, quiet=a.quiet)
     job.result(a.output, format=a.out_format, binary=a.binary)
-    if not a.json:
-        for title, s in (("input", info.initial_stats), ("result (%s)" % a.output, info.final_stats)):
-            s = s or {}
-            print("%s: %d tets, Q min %.4f avg %.4f, dihedral %.2f..%.2f, Q<0.2 %d, inverted %d"
-                  % (title, s.get("tets", 0), s.get("Q_min", 0), s.get("Q_avg", 0),
-                     s.get("dihedral_min", 0), s.get("dihedral_max", 0), s.get("Q_lt_0.2", 0),
-                     s.get("inverted", 0)))
+    if not a.quiet:
+        steps = [e for e in c.events(job.job_id) if e.kind == "step"]
+        s = info.final_stats or {}
+        print("tetflow: wrote %s (%d vertices, %d tets, %d steps in %d rounds)"
+              % (a.output, s.get("vertices", 0), s.get("tets", 0), len(steps),
+                 max([e.iteration for e in steps] or [0])), file=sys.stderr)
     if not a.keep:
         job.delete()
     return OK
@@ -287,6 +291,7 @@ def _parser():
         s.add_argument("--out-format")
         s.add_argument("--binary", action="store_true")
         s.add_argument("--keep", action="store_true", help="keep the job on the server")
+        s.add_argument("--quiet", action="store_true", help="no progress on stderr")
         s.add_argument("--set", action="append")
         s.set_defaults(fn=cmd_improve)
 

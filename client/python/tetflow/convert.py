@@ -163,9 +163,22 @@ class Event:
 
 
 def one_line(ev: Event) -> str:
-    """The human line ``watch`` prints per step (the same as the C++ CLI)."""
+    """The human line of a step: the same text as the C++ CLI's (and the local `improve`'s, less
+    the interface distance, which the wire does not carry)."""
     s = ev.stats or {}
-    return ("%-22s it %d  Qmin %.4f  Qavg %.4f  dih %.2f..%.2f  Q<0.2 %d  inv %d  dV %.2e  %.2fs"
-            % (ev.step, ev.iteration, s.get("Q_min", 0), s.get("Q_avg", 0),
-               s.get("dihedral_min", 0), s.get("dihedral_max", 0), s.get("Q_lt_0.2", 0),
-               s.get("inverted", 0), ev.max_volume_drift, ev.elapsed_seconds))
+    return ("[%2d] %-22s %7.2fs Q min %.4f avg %.4f  Q<0.2 %d  dihedral %.2f..%.2f  <10deg %d  "
+            "inverted %d  dV %.2e  disp %.3g"
+            % (ev.iteration, ev.step, ev.step_seconds, s.get("Q_min", 0), s.get("Q_avg", 0),
+               s.get("Q_lt_0.2", 0), s.get("dihedral_min", 0), s.get("dihedral_max", 0),
+               s.get("min_dihedral_lt_10", 0), s.get("inverted", 0), ev.max_volume_drift,
+               ev.max_displacement))
+
+
+def step_json(ev: Event) -> dict:
+    """A step as the local `improve --json` prints it (StepReportToJson's keys the wire carries)."""
+    return {"step": ev.step, "iteration": ev.iteration, "elapsed_seconds": ev.elapsed_seconds,
+            "step_seconds": ev.step_seconds,
+            "stats": {k: v for k, v in (ev.stats or {}).items() if k != "dihedral_histogram"},
+            "volume_drift": {str(k): v for k, v in ev.volume_drift.items()},
+            "max_volume_drift": ev.max_volume_drift, "max_displacement": ev.max_displacement,
+            "counters": dict(ev.counters)}
