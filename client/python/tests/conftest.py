@@ -50,12 +50,13 @@ class Server:
         self.proc = None
         self.address = None
         self.stderr_path = data / "server.log"
+        self.extra_args = []
 
     def start(self, listen="127.0.0.1:0"):
         self._err = open(self.stderr_path, "ab")
         self.proc = subprocess.Popen(
             [str(self.binary), "--data", str(self.data), "--listen", listen, "--tokens",
-             str(self.tokens), "--grace", "1"],
+             str(self.tokens), "--grace", "1"] + self.extra_args,
             stdout=subprocess.PIPE, stderr=self._err)
         deadline = time.time() + 60
         line = b""

@@ -223,3 +223,43 @@ def test_asyncio_client_watches_several_jobs(server, grid):
     for seqs in seen.values():
         assert seqs == list(range(1, len(seqs) + 1))
     assert r.points.shape[1] == 3 and len(r.labels) == len(r.tets) > 0
+
+
+@pytest.fixture(scope="module")
+def tls_server(server, tmp_path_factory):
+    """A second server with TLS (a self-signed certificate for 127.0.0.1) and the same tokens."""
+    import shutil
+    from conftest import Server
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed: cannot make a test certificate")
+    d = tmp_path_factory.mktemp("tls")
+    key, cert = d / "key.pem", d / "cert.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
+                    "-subj", "/CN=localhost", "-addext", "subjectAltName=IP:127.0.0.1,DNS:localhost",
+                    "-keyout", str(key), "-out", str(cert)], check=True, capture_output=True)
+    (d / "data").mkdir()
+    s = Server(server.binary, d / "data", server.tokens)
+    s.extra_args = ["--tls_cert", str(cert), "--tls_key", str(key)]
+    s.start()
+    s.cert = cert
+    yield s
+    s.stop()
+
+
+def test_tls_with_the_servers_ca(tls_server, grid, tmp_path):
+    c = tetflow.Client(tls_server.address, token=TOKEN, tls=str(tls_server.cert))
+    j = c.submit(grid[3], **FAST)
+    assert j.wait().state == "SUCCEEDED"
+    assert len(j.result().tets) > 0
+    plain = tetflow.Client(tls_server.address, token=TOKEN, retry_seconds=0.5)
+    with pytest.raises(tetflow.Unavailable):  # plaintext to a TLS port: no connection
+        plain.jobs()
+    cli = cpp_cli()
+    if cli is not None:
+        tok = tmp_path / "tok"
+        tok.write_text(TOKEN)
+        p = subprocess.run([str(cli), "list", "--server", tls_server.address, "--token-file",
+                            str(tok), "--tls-ca", str(tls_server.cert), "--json"],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 0, p.stderr
+        assert j.job_id in p.stdout
