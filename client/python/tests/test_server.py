@@ -263,3 +263,51 @@ def test_tls_with_the_servers_ca(tls_server, grid, tmp_path):
                            capture_output=True, text=True, timeout=60)
         assert p.returncode == 0, p.stderr
         assert j.job_id in p.stdout
+
+
+def test_watch_resumes_across_a_server_restart(server, tmp_path):
+    """SIGTERM the server mid-watch, start it again on the same port and data: the iterator
+    reconnects by sequence; no event is lost or repeated."""
+    import threading
+    from conftest import Server
+    (tmp_path / "data").mkdir()
+    s = Server(server.binary, tmp_path / "data", server.tokens)
+    s.start()
+    try:
+        c = tetflow.Client(s.address, token=TOKEN, retry_seconds=30)
+        pts, tets, labels = meshes.cube_grid(n=5, jitter=0.2, seed=4)
+        job = c.submit((pts, tets, labels), outer_iterations=1000, stop_when_stalled=False)
+        seen, restarted = [], threading.Event()
+
+        def restart():
+            address = s.address
+            s.stop()  # watchers get UNAVAILABLE; the running job is stored QUEUED again
+            time.sleep(0.3)
+            s.start(listen=address)
+            restarted.set()
+
+        t = None
+        for ev in job.events():
+            seen.append(ev)
+            if ev.kind == "step" and t is None:
+                t = threading.Thread(target=restart)
+                t.start()
+            if ev.kind == "step" and ev.attempt >= 2:
+                job.cancel()  # running again after the restart: enough
+        t.join()
+        assert restarted.is_set()
+        assert [e.sequence for e in seen] == list(range(1, len(seen) + 1))
+        assert any(e.kind == "step" and e.attempt >= 2 for e in seen)
+        assert seen[-1].kind == "state" and seen[-1].state == "CANCELLED"
+    finally:
+        s.stop()
+
+
+def test_dashboard_example_shows_the_jobs(server, finished, token_file):
+    _, job, _, _ = finished
+    ex = pathlib.Path(__file__).resolve().parent.parent / "examples" / "dashboard.py"
+    p = subprocess.run([sys.executable, str(ex), "--server", server.address, "--token-file",
+                        str(token_file), "--all", "--once"], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert job.job_id[:14] in p.stdout and "SUCCEEDED" in p.stdout
