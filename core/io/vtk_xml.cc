@@ -227,6 +227,9 @@ absl::Status VtuReader::Inflate(absl::string_view b64_in, size_t pos, std::strin
     const uint64_t us = (i + 1 == nb && last != 0) ? last : bs;
     if (cs > comp.size() - at)
       return ErrorAt(pos, absl::StrCat("compressed block ", i, " runs past the data (truncated?)"));
+    if (us > cs * 1100 + 1024)  // zlib never expands more than about 1032:1
+      return ErrorAt(pos, absl::StrCat("compressed block ", i, " of ", cs, " bytes claims ", us,
+                                       " uncompressed bytes, more than zlib can produce"));
     const size_t old = raw->size();
     raw->resize(old + us);
     uLongf dest = us;
@@ -309,6 +312,8 @@ absl::Status VtuReader::Decode(const Tag& tag, size_t content_end, std::vector<T
           const uint64_t cs = HeaderWord(h, 3 + i, hs, swap);
           const uint64_t us = (i + 1 == nb && last != 0) ? last : bs;
           if (cs > data_.size() - at || us > (1u << 30)) return ErrorAt(tag.begin, "appended data truncated");
+          if (us > cs * 1100 + 1024)
+            return ErrorAt(tag.begin, "a compressed block claims more bytes than zlib can produce");
           const size_t old = raw.size();
           raw.resize(old + us);
           uLongf dest = us;

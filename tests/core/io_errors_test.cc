@@ -2,6 +2,7 @@
 // starts with "PATH:" and names the line or byte offset and what is wrong.
 #include <fstream>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "core/io/formats.h"
 #include "core/io/mesh_io.h"
@@ -192,6 +193,24 @@ TEST_F(IoErrors, BadBase64InVtu) {
       "<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"binary\">\n!!!!\n</DataArray>\n"
       "</Points><Cells></Cells></Piece></UnstructuredGrid></VTKFile>\n");
   EXPECT_THAT(std::string(s.message()), StartsWith(absl::StrCat(path_, ":4: bad base64 data")));
+}
+
+TEST_F(IoErrors, ZlibBlockClaimingTooMuchIsRefused) {
+  // One block of 10 compressed bytes claiming 1 GiB: refused before any allocation.
+  std::string header;
+  for (uint64_t w : {uint64_t{1}, uint64_t{1} << 30, uint64_t{1} << 30, uint64_t{10}})
+    header.append(reinterpret_cast<const char*>(&w), 8);
+  const absl::Status s = Read(
+      "bomb.vtu",
+      absl::StrCat("<VTKFile type=\"UnstructuredGrid\" header_type=\"UInt64\" "
+                   "compressor=\"vtkZLibDataCompressor\"><UnstructuredGrid>\n"
+                   "<Piece NumberOfPoints=\"1\" NumberOfCells=\"0\">\n<Points>\n"
+                   "<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"binary\">",
+                   absl::Base64Escape(header), absl::Base64Escape("0123456789"),
+                   "</DataArray>\n</Points><Cells></Cells></Piece></UnstructuredGrid></VTKFile>\n"));
+  EXPECT_EQ(std::string(s.message()),
+            absl::StrCat(path_, ":4: compressed block 0 of 10 bytes claims 1073741824 uncompressed "
+                                "bytes, more than zlib can produce"));
 }
 
 TEST_F(IoErrors, CorruptGzip) {

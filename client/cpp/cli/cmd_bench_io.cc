@@ -62,10 +62,10 @@ constexpr Variant kVariants[] = {
 };
 
 int RunBenchIo(const std::vector<std::string>& args) {
-  ParsedArgs p = ParseArgs(args, {"help"});
+  ParsedArgs p = ParseArgs(args, {"help", "input-only"});
   if (p.has("help") || p.positional.empty()) {
     std::fprintf(p.has("help") ? stdout : stderr,
-                 "usage: tetflow bench-io FILE... [--repeat N] [--tmp DIR]\n"
+                 "usage: tetflow bench-io FILE... [--repeat N] [--tmp DIR] [--input-only]\n"
                  "prints, per file and per format variant: bytes, best-of-N seconds, MB/s and "
                  "tets/s for parse (no validation), read (parse + validation) and write\n");
     return p.has("help") ? kOk : kUsage;
@@ -113,6 +113,7 @@ int RunBenchIo(const std::vector<std::string>& args) {
     timed_read(file, parse_only, absl::StrCat(fmt, "*"), "parse");
     timed_read(file, {}, absl::StrCat(fmt, "*"), "read+validate");
     for (const Variant& v : kVariants) {
+      if (p.has("input-only")) break;
       const std::string out = absl::StrCat(tmp, "/", v.file);
       WriteOptions wo;
       wo.format = v.format;
