@@ -43,7 +43,17 @@ StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step) {
         mean_s += s[i];
       }
       if (!(den > 0)) continue;
-      const double hbar = num / den;
+      // eq. (4) averages |h_i|. That is right for closed curves (it keeps their enclosed area), but
+      // on an open curve with fixed ends it drives |h_i| to a constant instead of to 0 (a noisy
+      // line becomes a zigzag of constant curvature). For open curves the curvature *vectors* are
+      // averaged: the same for a consistently bent curve, about 0 for noise, so noise is removed
+      // while a bent curve keeps most of its bend.
+      double hbar = num / den;
+      if (!closed) {
+        Vec3 hv_mean = Vec3::Zero();
+        for (int i = first; i <= last; ++i) hv_mean += s[i] * hv[i];
+        hbar = hv_mean.norm() / den;
+      }
       mean_s /= double(last - first + 1);
       const double tau = step * mean_s * mean_s;
       // eq. (5): explicit Euler step x_i += tau (|h_i| - h) n_i, end points fixed.

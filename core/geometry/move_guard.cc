@@ -16,6 +16,47 @@ double TriangleQuality(const Vec3& a, const Vec3& b, const Vec3& c) {
   return 2.0 * std::sqrt(3.0) * (b - a).cross(c - a).norm() / s;  // 4 sqrt(3) A / sum e^2
 }
 
+absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_angle_deg,
+                                            double max_distance, double q_floor, int threads) {
+  GeomContext ctx;
+  ctx.mesh = &mesh;
+  ctx.surface_only = mesh.is_surface_only();
+  ctx.threads = std::max(threads, 1);
+  ctx.q_floor = q_floor;
+  ctx.max_distance = max_distance;
+  InterfaceStructure iface;
+  if (ctx.surface_only) {
+    auto s = BuildSurfaceInterfaceStructure(mesh, feature_angle_deg);
+    if (!s.ok()) return s.status();
+    iface = std::move(*s);
+  } else {
+    auto nb = BuildTetNeighbors(mesh);
+    if (!nb.ok()) return nb.status();
+    auto s = BuildInterfaceStructure(mesh, *nb, feature_angle_deg);
+    if (!s.ok()) return s.status();
+    iface = std::move(*s);
+  }
+  ctx.original = OriginalInterface(mesh.points, iface);
+  ctx.orig_patch = iface.vertex_patch;
+  ctx.orig_curve = iface.vertex_curve;
+  ctx.hint.assign(mesh.points.size(), -1);
+  for (size_t v = 0; v < mesh.points.size(); ++v) {
+    if (iface.vertex_class[v] == VertexClass::kSurface) ctx.hint[v] = ctx.original.PatchHint(int32_t(v));
+    if (iface.vertex_class[v] == VertexClass::kCurve) ctx.hint[v] = ctx.original.CurveHint(int32_t(v));
+  }
+  if (ctx.surface_only) {
+    ctx.original_tri_normal.resize(iface.triangles.size());
+    for (size_t t = 0; t < iface.triangles.size(); ++t) {
+      const Tri& tr = iface.triangles[t];
+      ctx.original_tri_normal[t] =
+          (mesh.points[tr[1]] - mesh.points[tr[0]]).cross(mesh.points[tr[2]] - mesh.points[tr[0]]);
+    }
+  }
+  ctx.iface = std::move(iface);
+  ctx.Refresh();
+  return ctx;
+}
+
 void GeomContext::Refresh() {
   const size_t n = mesh->points.size();
   if (!surface_only) vt = BuildVertexTets(*mesh);

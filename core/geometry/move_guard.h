@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/status/statusor.h"
 #include "core/geometry/original_interface.h"
 #include "core/interfaces/interface_structure.h"
 #include "core/mesh/adjacency.h"
@@ -63,6 +64,11 @@ struct GeomContext {
   }
   bool movable(int32_t v) const { return iface.vertex_class[v] != VertexClass::kFixed; }
 };
+
+// Builds the context for `mesh` (tet mesh, or surface-only): the interface structure, the frozen
+// copy of the input interface, hints, adjacency and colours. `max_distance` is absolute.
+absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_angle_deg,
+                                            double max_distance, double q_floor, int threads);
 
 // Worst quality of the elements around v (tets: Liu-Joe Q; surface mode: triangle quality
 // 4 sqrt(3) A / sum e^2 of its interface triangles) with v at `p`; sets *valid to false when one

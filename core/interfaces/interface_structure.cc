@@ -109,9 +109,15 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
     i = j;
   }
   // Feature edges found by the angle test alone are noisy on meshes of sampled surfaces (a bumpy
-  // patch has scattered sharp edges): like the feature-graph cleaning of remeshers, dangling
-  // feature chains are pruned, repeatedly, so that only feature curves closing on themselves or
-  // ending on other curves (cube edges ending at cube corners, CAD edges) remain.
+  // patch has scattered sharp edges) and on staircase (voxel) interfaces, whose 90 degree steps
+  // zigzag. Like the feature-graph cleaning of remeshers: (1) feature edges are joined into smooth
+  // chains (through vertices with two feature edges turning less than the feature angle); chains
+  // of fewer than kMinFeatureEdges edges, and chains with an end that is not a corner (fewer than
+  // three curve edges there: a dangling end, or a zigzag's turn), are dropped, repeatedly;
+  // (2) dangling feature chains are pruned. What remains are feature curves that run straight or
+  // smoothly between corners or close on themselves: cube edges ending at cube corners, CAD
+  // edges. A feature polyline with a kink of its own (two edges turning sharply) is dropped.
+  constexpr int kMinFeatureEdges = 3;
   {
     absl::flat_hash_map<int32_t, int32_t> degree;
     for (const Candidate& c : cand) ++degree[int32_t(c.key >> 32)], ++degree[int32_t(c.key & 0xffffffffu)];
@@ -122,9 +128,51 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
         at[int32_t(cand[k].key >> 32)].push_back(k);
         at[int32_t(cand[k].key & 0xffffffffu)].push_back(k);
       }
+    {
+      UnionFind chains(cand.size());
+      auto ends = [&](int32_t k) {
+        return std::array<int32_t, 2>{int32_t(cand[k].key >> 32), int32_t(cand[k].key & 0xffffffffu)};
+      };
+      for (const auto& [v, edges] : at) {
+        if (edges.size() != 2 || degree[v] != 2) continue;
+        const auto e0 = ends(edges[0]), e1 = ends(edges[1]);
+        const int32_t a = e0[0] == v ? e0[1] : e0[0], b = e1[0] == v ? e1[1] : e1[0];
+        const Vec3 d0 = points[v] - points[a], d1 = points[b] - points[v];
+        const double l = d0.norm() * d1.norm();
+        if (l > 0 && d0.dot(d1) > cos_feature * l) chains.unite(edges[0], edges[1]);
+      }
+      // Iterate: drop chains that are short or end anywhere but at a vertex where at least three
+      // curve edges meet (a corner), until nothing changes. A chain closing on itself has no end.
+      std::vector<int32_t> root(cand.size(), -1);
+      for (int32_t k = 0; k < int32_t(cand.size()); ++k)
+        if (cand[k].feature_only) root[k] = chains.find(k);
+      for (bool changed = true; changed;) {
+        changed = false;
+        std::vector<int32_t> size(cand.size(), 0);
+        absl::flat_hash_map<uint64_t, int32_t> chain_vertex_count;  // (root, vertex) -> edges
+        for (int32_t k = 0; k < int32_t(cand.size()); ++k) {
+          if (!cand[k].feature_only || !alive[k]) continue;
+          ++size[root[k]];
+          for (int32_t v : ends(k)) ++chain_vertex_count[(uint64_t(uint32_t(root[k])) << 32) | uint32_t(v)];
+        }
+        std::vector<char> bad_chain(cand.size(), 0);
+        for (const auto& [key, count] : chain_vertex_count) {
+          const int32_t r = int32_t(key >> 32), v = int32_t(key & 0xffffffffu);
+          if (count == 1 && degree[v] < 3) bad_chain[r] = 1;  // an end that is no corner
+        }
+        for (int32_t k = 0; k < int32_t(cand.size()); ++k) {
+          if (!cand[k].feature_only || !alive[k]) continue;
+          if (bad_chain[root[k]] || size[root[k]] < kMinFeatureEdges) {
+            alive[k] = 0;
+            for (int32_t v : ends(k)) --degree[v];
+            changed = true;
+          }
+        }
+      }
+    }
     std::vector<int32_t> stack;
     for (int32_t k = 0; k < int32_t(cand.size()); ++k)
-      if (cand[k].feature_only) stack.push_back(k);
+      if (cand[k].feature_only && alive[k]) stack.push_back(k);
     std::reverse(stack.begin(), stack.end());
     while (!stack.empty()) {
       const int32_t k = stack.back();

@@ -105,11 +105,21 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     return absl::InvalidArgumentError(absl::StrCat("Improve: ", mesh.labels.size(), " labels for ",
                                                    mesh.tets.size(), " tets"));
 
-  GeomContext ctx;
+  const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
+  // Surface-only meshes: no move may lower a vertex's worst triangle (floor 1); the triangles are
+  // the mesh there, not the boundary of tets that the interior step repairs.
+  auto made = MakeGeomContext(mesh, options.feature_angle, 0, surface_only ? 1.0 : options.quality_floor,
+                              threads);
+  if (!made.ok()) return made.status();
+  GeomContext ctx = std::move(*made);
   ctx.mesh = &mesh;
-  ctx.surface_only = surface_only;
-  ctx.threads = options.threads > 0 ? options.threads : omp_get_max_threads();
-  ctx.q_floor = options.quality_floor;
+  const std::vector<VertexClass> input_class = ctx.iface.vertex_class;
+  TetNeighbors neighbors;
+  if (!surface_only) {
+    auto nb = BuildTetNeighbors(mesh);
+    if (!nb.ok()) return nb.status();
+    neighbors = std::move(*nb);
+  }
 
   // Cancellation: polled between colours of every sweep (well under a second each) and between
   // steps; once it answered true, it stays true.
@@ -118,40 +128,6 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     if (!was_cancelled && cancelled && cancelled()) was_cancelled = true;
     return was_cancelled;
   };
-
-  TetNeighbors neighbors;
-  InterfaceStructure iface;
-  if (surface_only) {
-    auto s = BuildSurfaceInterfaceStructure(mesh, options.feature_angle);
-    if (!s.ok()) return s.status();
-    iface = std::move(*s);
-  } else {
-    auto nb = BuildTetNeighbors(mesh);
-    if (!nb.ok()) return nb.status();
-    neighbors = std::move(*nb);
-    auto s = BuildInterfaceStructure(mesh, neighbors, options.feature_angle);
-    if (!s.ok()) return s.status();
-    iface = std::move(*s);
-  }
-  ctx.original = OriginalInterface(mesh.points, iface);
-  const std::vector<VertexClass> input_class = iface.vertex_class;
-  ctx.orig_patch = iface.vertex_patch;
-  ctx.orig_curve = iface.vertex_curve;
-  ctx.hint.assign(mesh.points.size(), -1);
-  for (size_t v = 0; v < mesh.points.size(); ++v) {
-    if (input_class[v] == VertexClass::kSurface) ctx.hint[v] = ctx.original.PatchHint(int32_t(v));
-    if (input_class[v] == VertexClass::kCurve) ctx.hint[v] = ctx.original.CurveHint(int32_t(v));
-  }
-  if (surface_only) {
-    ctx.original_tri_normal.resize(iface.triangles.size());
-    for (size_t t = 0; t < iface.triangles.size(); ++t) {
-      const Tri& tr = iface.triangles[t];
-      ctx.original_tri_normal[t] =
-          (mesh.points[tr[1]] - mesh.points[tr[0]]).cross(mesh.points[tr[2]] - mesh.points[tr[0]]);
-    }
-  }
-  ctx.iface = std::move(iface);
-  ctx.Refresh();
 
   ImproveResult result;
   QualityStats stats = ComputeStats(mesh, surface_only ? nullptr : &neighbors);

@@ -1,0 +1,159 @@
+// Improve(): step order and reports, fidelity on staircase input, determinism across thread
+// counts, cancellation, and the option table.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "core/mesh/orientation.h"
+#include "core/pipeline/options.h"
+#include "core/pipeline/pipeline.h"
+#include "core/quality/tet_quality.h"
+#include "support/test_support.h"
+
+namespace tetflow {
+namespace {
+
+using testing::CubeGrid;
+
+int Ball(int i, int j, int k) {
+  const double c = 5, x = i + 0.5 - c, y = j + 0.5 - c, z = k + 0.5 - c;
+  return x * x + y * y + z * z < 3.2 * 3.2 ? 2 : 1;
+}
+
+SegmentedMesh Jittered(int n, int (*label)(int, int, int), unsigned seed) {
+  SegmentedMesh m = CubeGrid(n, label);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-0.15, 0.15);
+  for (auto& p : m.points)
+    if (p.minCoeff() > 0 && p.maxCoeff() < n) p += Vec3(u(rng), u(rng), u(rng));
+  return m;
+}
+
+ImproveOptions Geometric() {
+  ImproveOptions o;
+  o.topology = false;
+  o.outer_iterations = 2;
+  return o;
+}
+
+TEST(Improve, ReportsEveryStepInThePapersOrder) {
+  SegmentedMesh m = Jittered(5, [](int i, int, int) { return i < 2 ? 1 : 2; }, 1);
+  const std::vector<int32_t> labels = m.labels;
+  std::vector<StepReport> reports;
+  ImproveOptions o = Geometric();
+  o.stop_when_stalled = false;
+  auto r = Improve(m, o, [&](const StepReport& s) { reports.push_back(s); });
+  ASSERT_TRUE(r.ok()) << r.status();
+  const std::vector<std::string> round = {"curve_fairing", "curve_regularization", "patch_fairing",
+                                          "patch_regularization", "interior_smoothing"};
+  ASSERT_EQ(reports.size(), 2 + 2 * round.size());
+  EXPECT_EQ(reports.front().step, "input");
+  EXPECT_EQ(reports.back().step, "final");
+  for (size_t k = 0; k < 2 * round.size(); ++k) {
+    const StepReport& s = reports[1 + k];
+    EXPECT_EQ(s.step, round[k % round.size()]);
+    EXPECT_EQ(s.iteration, int(1 + k / round.size()));
+    EXPECT_EQ(s.stats.inverted, 0) << s.step;
+    EXPECT_LE(s.max_volume_drift, 1e-3) << s.step;
+    EXPECT_EQ(s.volume_drift.size(), 2u);
+    EXPECT_GE(s.elapsed_seconds, reports[k].elapsed_seconds);
+  }
+  EXPECT_EQ(m.labels, labels);
+  EXPECT_GT(r->final.q_min, r->initial.q_min);
+  EXPECT_EQ(r->steps, int(reports.size()));
+}
+
+TEST(Improve, FairsAStaircaseBallAndKeepsItsVolume) {
+  SegmentedMesh m = CubeGrid(10, Ball);
+  ImproveOptions o = Geometric();
+  o.outer_iterations = 4;
+  o.stop_when_stalled = false;
+  o.max_interface_distance = 0.6;
+  o.patch_fairing_iterations = 6;
+  double area0 = -1;
+  StepReport last;
+  auto r = Improve(m, o, [&](const StepReport& s) {
+    if (area0 < 0) area0 = s.stats.interface_area;
+    last = s;
+  });
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_LT(r->final.interface_area, 0.95 * area0);
+  EXPECT_LE(last.max_volume_drift, 1e-3);
+  EXPECT_LE(last.max_interface_distance, 0.6);
+  EXPECT_EQ(r->final.inverted, 0);
+}
+
+TEST(Improve, SameResultWhateverTheThreadCount) {
+  std::vector<Vec3> results[2];
+  for (int k = 0; k < 2; ++k) {
+    SegmentedMesh m = Jittered(6, Ball, 7);
+    ImproveOptions o = Geometric();
+    o.threads = k == 0 ? 1 : 3;
+    ASSERT_TRUE(Improve(m, o).ok());
+    results[k] = m.points;
+  }
+  ASSERT_EQ(results[0].size(), results[1].size());
+  for (size_t v = 0; v < results[0].size(); ++v) ASSERT_EQ(results[0][v], results[1][v]) << v;
+}
+
+TEST(Improve, CancelsAndLeavesAValidMesh) {
+  SegmentedMesh m = Jittered(6, Ball, 8);
+  int calls = 0;
+  auto r = Improve(m, Geometric(), nullptr, [&] { return ++calls > 5; });
+  EXPECT_TRUE(absl::IsCancelled(r.status())) << r.status();
+  for (const Tet& t : m.tets)
+    ASSERT_EQ(CertainOrientation(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]), 1);
+}
+
+TEST(Improve, SurfaceOnlyMeshReportsTriangleAngles) {
+  SegmentedMesh tm = Jittered(5, [](int i, int, int) { return i < 2 ? 1 : 2; }, 9);
+  // The interface and boundary triangles of a tet mesh as a segmented surface.
+  SegmentedMesh s;
+  s.points = tm.points;
+  std::map<std::array<int32_t, 3>, std::pair<int, Tri>> faces;
+  for (size_t t = 0; t < tm.tets.size(); ++t)
+    for (int f = 0; f < 4; ++f) {
+      Tri tr = {tm.tets[t][kTetFaces[f][0]], tm.tets[t][kTetFaces[f][1]], tm.tets[t][kTetFaces[f][2]]};
+      std::array<int32_t, 3> key = tr;
+      std::sort(key.begin(), key.end());
+      auto [it, fresh] = faces.emplace(key, std::make_pair(tm.labels[t], tr));
+      if (!fresh) {
+        const int a = it->second.first, b = tm.labels[t];
+        if (a != b) {
+          s.triangles.push_back(a > b ? it->second.second : tr);
+          s.triangle_labels.push_back(1000 * std::min(a, b) + std::max(a, b));
+        }
+        faces.erase(it);
+      }
+    }
+  for (const auto& [k, v] : faces) s.triangles.push_back(v.second), s.triangle_labels.push_back(v.first);
+  std::vector<StepReport> reports;
+  auto r = Improve(s, Geometric(), [&](const StepReport& x) { reports.push_back(x); });
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_GE(reports.size(), 2u);
+  EXPECT_TRUE(reports.back().surface_only);
+  EXPECT_EQ(reports.back().triangle_angle_histogram.size(), 180u);
+  EXPECT_GT(reports.back().triangle_q_min, reports.front().triangle_q_min);
+  EXPECT_GT(reports.back().triangle_angle_min, 0);
+}
+
+TEST(Options, EveryOptionHasDocRangeAndRoundTrips) {
+  ImproveOptions o;
+  for (const OptionInfo& i : OptionTable()) {
+    EXPECT_FALSE(i.doc.empty()) << i.name;
+    EXPECT_EQ(GetOption(o, i.name), i.default_value) << i.name;
+    ASSERT_TRUE(SetOption(o, i.name, i.default_value).ok()) << i.name;
+    if (i.type == OptionInfo::Type::kInt || i.type == OptionInfo::Type::kDouble) {
+      EXPECT_LT(i.min, i.max) << i.name;
+      EXPECT_FALSE(SetOption(o, i.name, "1e9").ok()) << i.name;
+    }
+  }
+  EXPECT_TRUE(ValidateOptions(o).ok());
+  auto bad = SetOption(o, "interior_objective", "magic");
+  EXPECT_FALSE(bad.ok());
+  EXPECT_NE(std::string(bad.message()).find("interior_objective"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace tetflow
