@@ -1,5 +1,6 @@
 #include "core/topology/sweep.h"
 
+#include <algorithm>
 #include <vector>
 
 #include "absl/strings/str_format.h"
@@ -65,10 +66,19 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<int64_t> vertex_stamp(m.points().size(), 0);
   std::vector<int64_t> tried_at(m.num_slots(), -1);
   std::array<int32_t, kMaxNew> slots;
+  std::vector<int32_t> order;
   for (int pass = 1; pass <= options.passes; ++pass) {
     int64_t done = 0;
-    const int32_t n = m.num_slots();
-    for (int32_t t = 0; t < n; ++t) {
+    // This pass's bad tets, worst first (ties by slot): the worst tet gets the first choice
+    // of the operations around it.
+    order.clear();
+    for (int32_t t = 0; t < m.num_slots(); ++t)
+      if (m.alive(t) && m.quality(t) < options.quality_threshold) order.push_back(t);
+    if (options.worst_first)
+      std::sort(order.begin(), order.end(), [&](int32_t x, int32_t y) {
+        return m.quality(x) < m.quality(y) || (m.quality(x) == m.quality(y) && x < y);
+      });
+    for (int32_t t : order) {
       if (!m.alive(t) || !(m.quality(t) < options.quality_threshold)) continue;
       if (tried_at[t] >= 0) {
         const Tet& v = m.tet(t);

@@ -19,6 +19,8 @@ namespace tetflow::topology {
 struct SweepOptions {
   double quality_threshold = 0.4;
   int passes = 4;
+  bool worst_first = false;  // visit a pass's bad tets by increasing Q instead of by slot
+                             // (measured on the corpus: no better, so off)
 };
 
 // The best legal operation removing a face or an edge of tet t (Algorithm 1 steps a-c);
