@@ -509,6 +509,50 @@ TEST_F(ServerTest, ServesOverTlsWithTokens) {
   EXPECT_FALSE(stub_->GetServerInfo(plain.get(), v1::GetServerInfoRequest(), &info).ok());
 }
 
+// grpc.reflection.v1alpha list_services over a generic bidi stream (the reflection protos'
+// C++ stubs are not installed): the bytes of the reply name our service.
+TEST_F(ServerTest, ReflectionListsTheService) {
+  StartServer();
+  auto ch = grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials());
+  grpc::GenericStub generic(ch);
+  grpc::CompletionQueue cq;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + 10s);
+  auto call = generic.PrepareCall(&ctx, "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo", &cq);
+  void* tag;
+  bool ok;
+  auto next = [&](intptr_t want) {
+    EXPECT_TRUE(cq.Next(&tag, &ok));
+    EXPECT_EQ(reinterpret_cast<intptr_t>(tag), want);
+    return ok;
+  };
+  call->StartCall(reinterpret_cast<void*>(1));
+  ASSERT_TRUE(next(1));
+  const std::string wire("\x3a\x00", 2);  // ServerReflectionRequest{list_services: ""}
+  grpc::Slice slice(wire);
+  grpc::ByteBuffer req(&slice, 1);
+  call->Write(req, reinterpret_cast<void*>(2));
+  ASSERT_TRUE(next(2));
+  grpc::ByteBuffer resp;
+  call->Read(&resp, reinterpret_cast<void*>(3));
+  ASSERT_TRUE(next(3));
+  call->WritesDone(reinterpret_cast<void*>(4));
+  next(4);
+  grpc::Status st;
+  call->Finish(&st, reinterpret_cast<void*>(5));
+  next(5);
+  EXPECT_TRUE(st.ok()) << st.error_message();
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(resp.Dump(&slices).ok());
+  std::string bytes;
+  for (auto& x : slices) bytes += std::string(reinterpret_cast<const char*>(x.begin()), x.size());
+  EXPECT_NE(bytes.find("tetflow.v1.Tetflow"), std::string::npos);
+  EXPECT_NE(bytes.find("grpc.health.v1.Health"), std::string::npos);
+  cq.Shutdown();
+  while (cq.Next(&tag, &ok)) {
+  }
+}
+
 TEST_F(ServerTest, DescribeOptionsListsTheWholeTable) {
   StartServer();
   auto ctx = Ctx("tok-alice");
