@@ -255,6 +255,23 @@ TEST_F(ClientServer, CliVerbsAndExitCodes) {
   EXPECT_TRUE(ReadMesh(dir_ + "/o.msh").ok());
   EXPECT_EQ(RunCli("improve-remote " + in + " " + dir_ + "/i.vtu" + conn + " --set outer_iterations=1", &out), 0);
   EXPECT_NE(out.find("final"), std::string::npos) << out;
+  // The local verb hands --server to improve-remote: the same lines.
+  std::string local_flavour;
+  EXPECT_EQ(RunCli("improve " + in + " " + dir_ + "/j.vtu" + conn + " --outer-iterations 1",
+                   &local_flavour), 0);
+  EXPECT_TRUE(ReadMesh(dir_ + "/j.vtu").ok());
+  auto stats_part = [](const std::string& text) {  // the lines without their timings
+    std::string r;
+    size_t pos = 0;
+    while ((pos = text.find("s Q min", pos)) != std::string::npos) {
+      const size_t end = text.find('\n', pos);
+      r += text.substr(pos, end - pos) + "\n";
+      pos = end;
+    }
+    return r;
+  };
+  EXPECT_FALSE(stats_part(out).empty());
+  EXPECT_EQ(stats_part(local_flavour), stats_part(out));
   EXPECT_EQ(RunCli("submit " + in + conn + " --outer-iterations 0"), 3);   // kBadInput
   EXPECT_EQ(RunCli("submit " + dir_ + "/nope.mesh" + conn), 4);          // kIoError
   EXPECT_EQ(RunCli("list --server " + server_->address()), 5);             // no token: kServerError
