@@ -1,6 +1,6 @@
 // What topological improvement alone does to a mesh: figures before / after, operation counts,
 // time, and the independent invariant check (CompareTopology).
-//   topology_bench IN [OUT] [--passes N] [--threshold Q] [--coplanar DEG] [--budget REL]
+//   topology_bench IN|grid:N [OUT] [--passes N] [--threshold Q] [--coplanar DEG] [--budget REL]
 //                  [--no-edge-removal] [--no-interface-flips] [--feature DEG]
 // Build: add `add_executable(topology_bench topology_bench.cc)` +
 // `target_link_libraries(topology_bench PRIVATE tetflow_core)` to tests/bench/CMakeLists.txt.
@@ -53,6 +53,53 @@ void BadTetCensus(const SegmentedMesh& m, const InterfaceStructure& iface, doubl
               (long long)by_verts[3], (long long)by_verts[4]);
 }
 
+// "grid:N": an N^3 Kuhn grid of 6 N^3 tets, labels split by the planes x = N/2 and y = N/2
+// (for x > N/2), every vertex moved at random (fixed seed) by up to 0.25 within the planes it
+// lies on, so the interfaces stay flat: a synthetic stand-in for corpus-scale inputs.
+SegmentedMesh Grid(int n) {
+  SegmentedMesh m;
+  auto id = [n](int i, int j, int k) { return (k * (n + 1) + j) * (n + 1) + i; };
+  for (int k = 0; k <= n; ++k)
+    for (int j = 0; j <= n; ++j)
+      for (int i = 0; i <= n; ++i) m.points.emplace_back(i, j, k);
+  const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+  const int h = n / 2;
+  for (int k = 0; k < n; ++k)
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i)
+        for (const auto& p : perms) {
+          int c[3] = {i, j, k};
+          Tet t;
+          t[0] = id(c[0], c[1], c[2]);
+          for (int s = 0; s < 3; ++s) {
+            c[p[s]] += 1;
+            t[s + 1] = id(c[0], c[1], c[2]);
+          }
+          const auto& P = m.points;
+          if (SignedVolume(P[t[0]], P[t[1]], P[t[2]], P[t[3]]) < 0) std::swap(t[2], t[3]);
+          m.tets.push_back(t);
+          m.labels.push_back(i < h ? 1 : (j < h ? 2 : 3));
+        }
+  uint64_t state = 12345;
+  auto rnd = [&]() {  // splitmix64 -> [-0.25, 0.25]
+    uint64_t z = (state += 0x9e3779b97f4a7c15ull);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    return 0.5 * (double((z ^ (z >> 31)) >> 11) / double(1ull << 53)) - 0.25;
+  };
+  for (Vec3& p : m.points) {
+    const bool fx = p.x() == 0 || p.x() == n || p.x() == h;
+    const bool fy = p.y() == 0 || p.y() == n || (p.y() == h && p.x() >= h);
+    const bool fz = p.z() == 0 || p.z() == n;
+    const double dx = rnd(), dy = rnd(), dz = rnd();
+    if (int(fx) + int(fy) + int(fz) >= 2) continue;
+    if (!fx) p.x() += dx;
+    if (!fy) p.y() += dy;
+    if (!fz) p.z() += dz;
+  }
+  return m;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -78,12 +125,17 @@ int main(int argc, char** argv) {
                          "[--no-interface-flips] [--feature DEG]\n");
     return 2;
   }
-  auto read = ReadMesh(in);
-  if (!read.ok()) {
-    std::fprintf(stderr, "%s\n", std::string(read.status().message()).c_str());
-    return 3;
+  SegmentedMesh m;
+  if (in.rfind("grid:", 0) == 0) {
+    m = Grid(std::atoi(in.c_str() + 5));
+  } else {
+    auto read = ReadMesh(in);
+    if (!read.ok()) {
+      std::fprintf(stderr, "%s\n", std::string(read.status().message()).c_str());
+      return 3;
+    }
+    m = std::move(*read);
   }
-  SegmentedMesh m = std::move(*read);
   const SegmentedMesh before = m;
   auto t0 = std::chrono::steady_clock::now();
   auto nb = BuildTetNeighbors(m);
