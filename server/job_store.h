@@ -58,6 +58,10 @@ class JobStore {
                                const std::string& data) = 0;
   virtual absl::StatusOr<std::string> GetBlob(const std::string& job_id,
                                               const std::string& name) = 0;
+  // Removes blobs of jobs that have no record (left by a crash between storing a submitted
+  // input and its job row). Call only while no submit is in flight (at start). Returns how many
+  // jobs' blobs were removed.
+  virtual absl::StatusOr<int> RemoveUnreferencedBlobs() = 0;
 };
 
 }  // namespace tetflow::server

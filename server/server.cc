@@ -55,6 +55,8 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
   auto store = SqliteJobStore::Open(config.data_dir);
   if (!store.ok()) return store.status();
   s->store_ = *std::move(store);
+  if (auto n = s->store_->RemoveUnreferencedBlobs(); !n.ok()) return n.status();
+  else if (*n > 0) std::fprintf(stderr, "tetflow-server: removed the stored inputs of %d unrecorded submits\n", *n);
   s->jobs_ = std::make_unique<JobManager>(s->store_.get(), make_runner(s->store_.get()), config.jobs);
   if (absl::Status st = s->jobs_->Start(); !st.ok()) return st;
   ServiceLimits limits;

@@ -342,4 +342,21 @@ absl::StatusOr<std::string> SqliteJobStore::GetBlob(const std::string& job_id,
   return std::move(ss).str();
 }
 
+absl::StatusOr<int> SqliteJobStore::RemoveUnreferencedBlobs() {
+  std::error_code ec;
+  std::vector<std::string> orphans;
+  for (const auto& entry : fs::directory_iterator(fs::path(dir_) / "blobs", ec)) {
+    const std::string id = entry.path().filename().string();
+    auto j = GetJob(id);
+    if (absl::IsNotFound(j.status())) orphans.push_back(id);
+    else if (!j.ok()) return j.status();
+  }
+  if (ec) return absl::InternalError(absl::StrCat(dir_, "/blobs: ", ec.message()));
+  for (const std::string& id : orphans) {
+    fs::remove_all(fs::path(dir_) / "blobs" / id, ec);
+    if (ec) return absl::InternalError(absl::StrCat(dir_, "/blobs/", id, ": ", ec.message()));
+  }
+  return int(orphans.size());
+}
+
 }  // namespace tetflow::server

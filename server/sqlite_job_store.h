@@ -34,6 +34,7 @@ class SqliteJobStore : public JobStore {
   absl::Status PutBlob(const std::string& job_id, const std::string& name,
                        const std::string& data) override;
   absl::StatusOr<std::string> GetBlob(const std::string& job_id, const std::string& name) override;
+  absl::StatusOr<int> RemoveUnreferencedBlobs() override;
 
  private:
   SqliteJobStore(std::string dir, sqlite3* db) : dir_(std::move(dir)), db_(db) {}

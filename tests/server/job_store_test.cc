@@ -2,8 +2,11 @@
 #include "server/sqlite_job_store.h"
 
 #include <filesystem>
+#include <map>
 
 #include <gtest/gtest.h>
+
+#include "absl/strings/str_cat.h"
 
 #include "support/test_support.h"
 
@@ -16,7 +19,8 @@ StoredJob MakeJob(const std::string& id, const std::string& owner, const std::st
   j.job.set_job_id(id);
   j.job.set_request_id(req);
   j.job.set_state(v1::QUEUED);
-  (*j.job.mutable_options())["outer_iterations"] = "1";
+  const std::map<std::string, std::string> options = {{"outer_iterations", "1"}};
+  j.job.mutable_options()->insert(options.begin(), options.end());  // (operator[] trips GCC 12 -Wrestrict)
   return j;
 }
 
@@ -70,7 +74,7 @@ TEST(SqliteJobStore, EventsAreOrderedDenseAndSurviveReopen) {
     StoredJob j = *(*store)->CreateJob(MakeJob("j1", ""), &created);
     for (int s = 1; s <= 10; ++s) {
       j.job.set_last_sequence(s);
-      ASSERT_TRUE((*store)->AppendEvent(Ev("j1", s, "step" + std::to_string(s)), &j).ok());
+      ASSERT_TRUE((*store)->AppendEvent(Ev("j1", s, absl::StrCat("step", s)), &j).ok());
     }
     // A duplicate sequence is refused and leaves the job record untouched.
     StoredJob bad = j;
@@ -86,7 +90,7 @@ TEST(SqliteJobStore, EventsAreOrderedDenseAndSurviveReopen) {
   ASSERT_EQ(ev->size(), 4u);
   for (int i = 0; i < 4; ++i) {
     EXPECT_EQ((*ev)[i].sequence(), 4 + i);
-    EXPECT_EQ((*ev)[i].step().step(), "step" + std::to_string(4 + i));
+    EXPECT_EQ((*ev)[i].step().step(), absl::StrCat("step", 4 + i));
   }
   EXPECT_EQ((*store)->ReadEvents("j1", 10, 100)->size(), 0u);
   EXPECT_EQ(*(*store)->GetBlob("j1", "input"), std::string("abc\0def", 7));
@@ -103,7 +107,7 @@ TEST(SqliteJobStore, ListPagesByOwnerAndState) {
   ASSERT_TRUE(store.ok());
   bool created;
   for (int i = 0; i < 7; ++i) {
-    StoredJob j = MakeJob("j" + std::to_string(i), i % 2 ? "odd" : "even");
+    StoredJob j = MakeJob(absl::StrCat("j", i), i % 2 ? "odd" : "even");
     j.job.set_state(i < 4 ? v1::QUEUED : v1::SUCCEEDED);
     ASSERT_TRUE((*store)->CreateJob(j, &created).ok());
   }
@@ -124,6 +128,21 @@ TEST(SqliteJobStore, ListPagesByOwnerAndState) {
   auto all = (*store)->ListJobs(std::nullopt, {v1::QUEUED, v1::RUNNING}, "", 10);
   EXPECT_EQ(all->jobs.size(), 4u);
   EXPECT_TRUE(absl::IsInvalidArgument((*store)->ListJobs(std::nullopt, {}, "x", 3).status()));
+}
+
+TEST(SqliteJobStore, RemovesOnlyUnreferencedBlobs) {
+  const std::string dir = testing::TempDir();
+  auto store = SqliteJobStore::Open(dir);
+  ASSERT_TRUE(store.ok());
+  bool created;
+  ASSERT_TRUE((*store)->CreateJob(MakeJob("kept", ""), &created).ok());
+  ASSERT_TRUE((*store)->PutBlob("kept", "input", "k").ok());
+  ASSERT_TRUE((*store)->PutBlob("orphan", "input", "o").ok());  // no job row
+  auto n = (*store)->RemoveUnreferencedBlobs();
+  ASSERT_TRUE(n.ok()) << n.status();
+  EXPECT_EQ(*n, 1);
+  EXPECT_EQ(*(*store)->GetBlob("kept", "input"), "k");
+  EXPECT_FALSE(std::filesystem::exists(dir + "/blobs/orphan"));
 }
 
 TEST(SqliteJobStore, RejectsUnsafeBlobNames) {
