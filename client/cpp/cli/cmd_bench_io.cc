@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <ctime>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
@@ -18,12 +19,26 @@
 namespace tetflow::cli {
 namespace {
 
-double Best(int repeat, const std::function<bool()>& f) {
-  double best = 1e300;
+// Best of `repeat` runs: wall seconds and the process CPU seconds of that run (CPU time shows
+// the cost when the machine is shared and the wall clock includes waiting for a core).
+struct Timing {
+  double wall = -1, cpu = -1;
+};
+double CpuNow() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+Timing Best(int repeat, const std::function<bool()>& f) {
+  Timing best{1e300, 1e300};
   for (int i = 0; i < repeat; ++i) {
     const auto t0 = std::chrono::steady_clock::now();
-    if (!f()) return -1;
-    best = std::min(best, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    const double c0 = CpuNow();
+    if (!f()) return {};
+    const double c = CpuNow() - c0;
+    const double w = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    best.wall = std::min(best.wall, w);
+    best.cpu = std::min(best.cpu, c);
   }
   return best;
 }
@@ -34,9 +49,10 @@ uint64_t FileBytes(const std::string& p) {
 }
 
 void Row(const std::string& file, const std::string& variant, const char* op, uint64_t bytes,
-         double secs, size_t tets) {
-  std::printf("%-28s %-12s %-15s %11llu %9.4f %9.1f %12.0f\n", file.c_str(), variant.c_str(), op,
-              static_cast<unsigned long long>(bytes), secs, bytes / 1e6 / secs, tets / secs);
+         Timing t, size_t tets) {
+  std::printf("%-24s %-11s %-14s %10llu %8.4f %8.1f %11.0f %8.4f %9.1f %11.0f\n", file.c_str(),
+              variant.c_str(), op, static_cast<unsigned long long>(bytes), t.wall,
+              bytes / 1e6 / t.wall, tets / t.wall, t.cpu, bytes / 1e6 / t.cpu, tets / t.cpu);
 }
 
 struct Variant {
@@ -78,8 +94,8 @@ int RunBenchIo(const std::vector<std::string>& args) {
     own_tmp = true;
   }
   std::filesystem::create_directories(tmp);
-  std::printf("%-28s %-12s %-15s %11s %9s %9s %12s\n", "file", "variant", "op", "bytes", "seconds",
-              "MB/s", "tets/s");
+  std::printf("%-24s %-11s %-14s %10s %8s %8s %11s %8s %9s %11s\n", "file", "variant", "op",
+              "bytes", "wall s", "MB/s", "tets/s", "cpu s", "MB/cpu-s", "tets/cpu-s");
   int rc = kOk;
   for (const std::string& file : p.positional) {
     const std::string base = std::filesystem::path(file).filename().string();
@@ -96,13 +112,13 @@ int RunBenchIo(const std::vector<std::string>& args) {
     auto timed_read = [&](const std::string& path, const ReadOptions& ro, const std::string& name,
                           const char* op) {
       uint64_t bytes = 0;
-      const double s = Best(repeat, [&] {
+      const Timing s = Best(repeat, [&] {
         ReadReport r;
         auto m = ReadMesh(path, ro, &r);
         bytes = r.bytes;
         return m.ok();
       });
-      if (s < 0) {
+      if (s.wall < 0) {
         std::fprintf(stderr, "tetflow: %s: read back failed\n", path.c_str());
         rc = kInternal;
         return;
@@ -119,8 +135,8 @@ int RunBenchIo(const std::vector<std::string>& args) {
       wo.format = v.format;
       wo.binary = v.binary;
       wo.compress = v.compress;
-      const double ws = Best(repeat, [&] { return WriteMesh(*mesh, out, wo).ok(); });
-      if (ws < 0) {
+      const Timing ws = Best(repeat, [&] { return WriteMesh(*mesh, out, wo).ok(); });
+      if (ws.wall < 0) {
         std::fprintf(stderr, "tetflow: %s: write failed\n", out.c_str());
         rc = kIoError;
         continue;
@@ -135,7 +151,8 @@ int RunBenchIo(const std::vector<std::string>& args) {
   }
   if (own_tmp) std::filesystem::remove_all(tmp);
   std::printf("(MB/s: uncompressed bytes parsed or written per second; * = the input file; "
-              "best of %d runs; tets/s counts triangles for surface meshes)\n", repeat);
+              "best of %d runs; cpu = process CPU time, which excludes waiting for a core on a shared "
+              "machine; tets/s counts triangles for surface meshes)\n", repeat);
   return rc;
 }
 
