@@ -16,7 +16,11 @@ namespace tetflow {
 struct TopologyOptions {
   double quality_threshold = 0.4;  // epsilon of Algorithm 1 (Liu-Joe Q)
   int passes = 4;                  // sweeps of Algorithm 1
-  double coplanar_angle_deg = 3.0; // interface triangles replaced only when this close to flat
+  // Interface / exterior triangles are replaced only when all four (old and new) are within this
+  // angle of each other. 3 degrees, measured with topology_bench on poly52_small: 1 deg allows
+  // 16 interface operations (label volume drift 6.6e-5), 3 deg 55 (1.9e-4), 5 deg 74 (3.7e-4),
+  // for the same Q < 0.2 count (63-66): 3 keeps the drift at a fifth of the 0.1 % budget.
+  double coplanar_angle_deg = 3.0;
   bool edge_removal = true;        // rings of >= 5 tets (interior) / >= 3 (exterior boundary)
   bool interface_flips = true;     // operations that replace interface or exterior triangles:
                                    // interface edge removal (Fig. 6), 2-2, boundary edge removal
