@@ -121,7 +121,7 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const std::string& objective, i
   bool moved = false;
   const auto tets = ctx.vt.of(v);
   auto try_line = [&](const Vec3& dir, double r, bool energy_mode) {
-    for (int ls = 0; ls < 12; ++ls, r *= 0.5) {
+    for (int ls = 0; ls < 8; ++ls, r *= 0.5) {
       Vec3 p = pts[v] + r * dir;
       if (constrained) {
         Vec3 c;
@@ -148,7 +148,7 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const std::string& objective, i
   const bool do_paper = objective == "paper" || objective == "paper+worst";
   const bool do_worst = objective == "worst" || objective == "paper+worst";
   if (do_paper) {
-    for (int it = 0; it < 4; ++it) {
+    for (int it = 0; it < 3; ++it) {
       const Eigen::Matrix3d P = MoveProjector(ctx, v);
       Vec3 d = Vec3::Zero();
       for (size_t k = 0; k < tets.size(); ++k) {
@@ -167,7 +167,7 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const std::string& objective, i
     }
   }
   if (do_worst) {
-    for (int it = 0; it < 8; ++it) {
+    for (int it = 0; it < 5; ++it) {
       const Eigen::Matrix3d P = MoveProjector(ctx, v);
       std::vector<Vec3> g;
       const double tol = cur.worst * 0.05 + 1e-4;  // active set: within 5 % of the worst
@@ -218,7 +218,8 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
     int64_t m = 0;
     for (size_t v = 0; v < n; ++v) m += moved[v];
     total_moved += m;
-    if (m == 0) break;
+    // Converged enough: fewer than 0.5 % of the vertices still move.
+    if (m * 200 < int64_t(n)) break;
   }
   for (size_t v = 0; v < n; ++v) total_evals += evals[v];
   out.counters["vertex_moves"] = total_moved;

@@ -177,6 +177,32 @@ Vec3 VolumeNeutral(const GeomContext& ctx, int32_t v, const Vec3& d) {
   return r;
 }
 
+// Sliding a surface vertex along a curved patch keeps the vertex on it but can make the
+// triangles around it cut chords through the original surface (poly52's rounded cube edges):
+// the edge midpoints and centroids of its interface triangles must stay within 1.5 x the
+// allowed vertex distance of the original patch too.
+bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p) {
+  if (ctx.iface.vertex_class[v] != VertexClass::kSurface) return true;
+  const auto& pts = ctx.mesh->points;
+  const double limit2 = std::pow(1.5 * ctx.max_distance, 2);
+  const int32_t patch = ctx.orig_patch[v];
+  for (int32_t t : ctx.tris_of(v)) {
+    const Tri& tr = ctx.iface.triangles[t];
+    Vec3 c = p;
+    for (int32_t u : tr) {
+      if (u == v) continue;
+      c += pts[u];
+      const Vec3 mid = 0.5 * (p + pts[u]);
+      int32_t hint = ctx.hint[v];
+      if ((ctx.original.ClosestOnPatch(patch, mid, &hint) - mid).squaredNorm() > limit2) return false;
+    }
+    c /= 3.0;
+    int32_t hint = ctx.hint[v];
+    if ((ctx.original.ClosestOnPatch(patch, c, &hint) - c).squaredNorm() > limit2) return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, Vec3* out) {
@@ -198,11 +224,14 @@ bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, 
   }
   // kProjectKeepVolume
   if (ctx.surface_only) return *out = q, true;
+  if (!TrianglesStayClose(ctx, v, q)) return false;
   const Vec3 y = x + VolumeNeutral(ctx, v, q - x);
   int32_t hint = ctx.hint[v];
   const Vec3 qy = cls == VertexClass::kSurface ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], y, &hint)
                                                : ctx.original.ClosestOnCurve(ctx.orig_curve[v], y, &hint);
-  if ((y - qy).norm() > ctx.max_distance) return false;
+  // Volume-neutral moves leave the interface by up to half the allowed distance (curves: a quarter:
+  // a curve bounds two or more patches, and its neighbouring triangles follow it).
+  if ((y - qy).norm() > (cls == VertexClass::kCurve ? 0.25 : 0.5) * ctx.max_distance) return false;
   return *out = y, true;
 }
 

@@ -118,6 +118,7 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
   // smoothly between corners or close on themselves: cube edges ending at cube corners, CAD
   // edges. A feature polyline with a kink of its own (two edges turning sharply) is dropped.
   constexpr int kMinFeatureEdges = 3;
+  constexpr int kLongFeatureEdges = 6;
   {
     absl::flat_hash_map<int32_t, int32_t> degree;
     for (const Candidate& c : cand) ++degree[int32_t(c.key >> 32)], ++degree[int32_t(c.key & 0xffffffffu)];
@@ -158,7 +159,9 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
         std::vector<char> bad_chain(cand.size(), 0);
         for (const auto& [key, count] : chain_vertex_count) {
           const int32_t r = int32_t(key >> 32), v = int32_t(key & 0xffffffffu);
-          if (count == 1 && degree[v] < 3) bad_chain[r] = 1;  // an end that is no corner
+          // An end that is no corner: a dangling end, or the turn of a short zigzag run. Long
+          // chains (CAD edges) may end where another long chain turns sharply from them.
+          if (count == 1 && (degree[v] < 2 || (degree[v] == 2 && size[r] < kLongFeatureEdges))) bad_chain[r] = 1;
         }
         for (int32_t k = 0; k < int32_t(cand.size()); ++k) {
           if (!cand[k].feature_only || !alive[k]) continue;
@@ -284,6 +287,11 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
     } else if (ncurve == 2) {
       const int32_t e0 = vce[coff[v]], e1 = vce[coff[v] + 1];
       c = curve_edge_patches[e0] == curve_edge_patches[e1] ? VertexClass::kCurve : VertexClass::kFixed;
+      // A curve that turns sharply at v (a kink) has a corner there.
+      const int32_t a = curve_edge_list[e0].first == int32_t(v) ? curve_edge_list[e0].second : curve_edge_list[e0].first;
+      const int32_t b = curve_edge_list[e1].first == int32_t(v) ? curve_edge_list[e1].second : curve_edge_list[e1].first;
+      const Vec3 d0 = points[v] - points[a], d1 = points[b] - points[v];
+      if (d0.dot(d1) <= cos_feature * d0.norm() * d1.norm()) c = VertexClass::kFixed;
     } else {
       c = VertexClass::kFixed;
     }

@@ -31,7 +31,7 @@ struct ImproveOptions {
   bool curve_regularization = true;      // eqs. (6)-(8)
   int curve_regularization_iterations = 3;
   double curve_regularization_step = 0.25;
-  bool patch_fairing = true;             // eq. (14), AMCF
+  bool patch_fairing = false;            // eq. (14), AMCF: off by default, see the option's doc
   int patch_fairing_iterations = 2;
   double patch_fairing_step = 0.1;
   bool patch_regularization = true;      // eqs. (15)-(16)

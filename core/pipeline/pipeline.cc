@@ -141,9 +141,10 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   } else {
     ctx.h = stats.edge_length_mean > 0 ? stats.edge_length_mean : 1;
   }
-  // Vertices are kept within 0.8 of the allowed distance: the triangles between them (what a
-  // Hausdorff check samples) then stay within it too.
-  ctx.max_distance = 0.8 * options.max_interface_distance * ctx.h;
+  // Vertices are kept within 0.4 of the allowed distance: vertices also slide along the patch,
+  // and on curved parts (poly52's rounded cube edges) the chords between slid vertices add about
+  // as much again to the triangle-sampled Hausdorff distance that judges the interfaces.
+  ctx.max_distance = 0.4 * options.max_interface_distance * ctx.h;
   const std::map<int32_t, double> input_volume = LabelVolumes(mesh);
   const std::vector<Vec3> input_points = mesh.points;
 

@@ -33,6 +33,7 @@ SegmentedMesh Jittered(int n, int (*label)(int, int, int), unsigned seed) {
 ImproveOptions Geometric() {
   ImproveOptions o;
   o.topology = false;
+  o.patch_fairing = true;  // every geometric step
   o.outer_iterations = 2;
   return o;
 }
@@ -70,6 +71,7 @@ TEST(Improve, FairsAStaircaseBallAndKeepsItsVolume) {
   o.outer_iterations = 4;
   o.stop_when_stalled = false;
   o.max_interface_distance = 0.6;
+  o.patch_fairing = true;  // off by default (smooth input); on for staircases
   o.patch_fairing_iterations = 6;
   double area0 = -1;
   StepReport last;
