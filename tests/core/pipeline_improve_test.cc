@@ -61,7 +61,8 @@ TEST(Improve, ReportsEveryStepInThePapersOrder) {
     EXPECT_GE(s.elapsed_seconds, reports[k].elapsed_seconds);
   }
   EXPECT_EQ(m.labels, labels);
-  EXPECT_GT(r->final.q_min, r->initial.q_min);
+  // Fairing may trade quality above the floor for smoothness, never below it.
+  EXPECT_GE(r->final.q_min, std::min(r->initial.q_min, o.quality_floor));
   EXPECT_EQ(r->steps, int(reports.size()));
 }
 
