@@ -35,50 +35,58 @@ struct FaceRecord {
 absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMatchError* error) {
   const size_t nv = mesh.points.size();
   const size_t nt = mesh.tets.size();
-  auto sorted_face = [&](size_t t, int f) {
-    const Tet& tet = mesh.tets[t];
-    std::array<int32_t, 3> s = {tet[kTetFaces[f][0]], tet[kTetFaces[f][1]], tet[kTetFaces[f][2]]};
-    std::sort(s.begin(), s.end());
-    return s;
-  };
-  std::vector<int64_t> offsets(nv + 1, 0);
-  for (size_t t = 0; t < nt; ++t)
-    for (int f = 0; f < 4; ++f) ++offsets[sorted_face(t, f)[0] + 1];
-  for (size_t i = 0; i < nv; ++i) offsets[i + 1] += offsets[i];
-  std::vector<FaceRecord> rec(offsets[nv]);
-  {
-    std::vector<int64_t> fill(offsets.begin(), offsets.end() - 1);
-    for (size_t t = 0; t < nt; ++t)
+  // Faces are matched in buckets by their smallest vertex. A bucket's faces are generated from
+  // that vertex's tets (vertex->tets rows), so no global face table is scattered in memory.
+  const VertexTets vt = BuildVertexTets(mesh);
+  auto bucket_faces = [&](int64_t v, std::vector<FaceRecord>& rec) {
+    rec.clear();
+    for (int32_t t : vt.of(static_cast<int32_t>(v))) {
+      const Tet& tet = mesh.tets[t];
       for (int f = 0; f < 4; ++f) {
-        auto s = sorted_face(t, f);
-        rec[fill[s[0]]++] = {s[1], s[2], static_cast<int32_t>(t * 4 + f)};
+        int32_t a = tet[kTetFaces[f][0]], b = tet[kTetFaces[f][1]], c = tet[kTetFaces[f][2]];
+        if (a > b) std::swap(a, b);
+        if (b > c) std::swap(b, c);
+        if (a > b) std::swap(a, b);
+        if (a == v) rec.push_back({b, c, static_cast<int32_t>(t * 4 + f)});
       }
-  }
+    }
+    std::sort(rec.begin(), rec.end());
+  };
   TetNeighbors nb(nt, {kNoTet, kNoTet, kNoTet, kNoTet});
-  // Per-bucket matching; the first error in vertex order wins, so the message is the same
-  // whatever the thread count.
+  // The first error in vertex order wins, so the message is the same whatever the thread count.
   int64_t first_bad_vertex = static_cast<int64_t>(nv);
-#pragma omp parallel for schedule(dynamic, 4096) reduction(min : first_bad_vertex)
-  for (int64_t v = 0; v < static_cast<int64_t>(nv); ++v) {
-    FaceRecord* begin = rec.data() + offsets[v];
-    FaceRecord* end = rec.data() + offsets[v + 1];
-    std::sort(begin, end);
-    for (FaceRecord* p = begin; p < end;) {
-      FaceRecord* q = p + 1;
-      while (q < end && q->b == p->b && q->c == p->c) ++q;
-      if (q - p == 2) {
-        nb[p->id / 4][p->id % 4] = (p + 1)->id / 4;
-        nb[(p + 1)->id / 4][(p + 1)->id % 4] = p->id / 4;
-      } else if (q - p > 2) {
-        first_bad_vertex = std::min<int64_t>(first_bad_vertex, v);
+  int64_t first_duplicate = static_cast<int64_t>(nt);
+#pragma omp parallel reduction(min : first_bad_vertex, first_duplicate)
+  {
+    std::vector<FaceRecord> rec;
+#pragma omp for schedule(dynamic, 4096)
+    for (int64_t v = 0; v < static_cast<int64_t>(nv); ++v) {
+      bucket_faces(v, rec);
+      const FaceRecord* begin = rec.data();
+      const FaceRecord* end = rec.data() + rec.size();
+      for (const FaceRecord* p = begin; p < end;) {
+        const FaceRecord* q = p + 1;
+        while (q < end && q->b == p->b && q->c == p->c) ++q;
+        if (q - p == 2) {
+          const int32_t t = p->id / 4, u = (p + 1)->id / 4;
+          nb[t][p->id % 4] = u;
+          nb[u][(p + 1)->id % 4] = t;
+          // Two tets on one face with the same opposite vertex are the same tet twice.
+          if (mesh.tets[t][p->id % 4] == mesh.tets[u][(p + 1)->id % 4])
+            first_duplicate = std::min<int64_t>(first_duplicate, std::min(t, u));
+        } else if (q - p > 2) {
+          first_bad_vertex = std::min<int64_t>(first_bad_vertex, v);
+        }
+        p = q;
       }
-      p = q;
     }
   }
   if (first_bad_vertex < static_cast<int64_t>(nv)) {
     const int64_t v = first_bad_vertex;
-    FaceRecord* begin = rec.data() + offsets[v];
-    FaceRecord* end = rec.data() + offsets[v + 1];
+    std::vector<FaceRecord> rec;
+    bucket_faces(v, rec);
+    FaceRecord* begin = rec.data();
+    FaceRecord* end = rec.data() + rec.size();
     for (FaceRecord* p = begin; p < end;) {
       FaceRecord* q = p + 1;
       while (q < end && q->b == p->b && q->c == p->c) ++q;
@@ -95,15 +103,17 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
       p = q;
     }
   }
-  // Two tets on the same four vertices pair up on face 0 and agree on the opposite vertex.
-  for (size_t t = 0; t < nt; ++t) {
-    const int32_t s = nb[t][0];
-    if (s == kNoTet || s < static_cast<int32_t>(t)) continue;
-    if (LocalIndex(mesh.tets[s], mesh.tets[t][0]) >= 0) {
-      if (error) *error = {FaceMatchError::kDuplicateTet, {}, {static_cast<int32_t>(t), s}};
-      return absl::InvalidArgumentError(absl::StrFormat(
-          "tets %d and %d have the same four vertices (duplicate tet)", t + 1, s + 1));
+  if (first_duplicate < static_cast<int64_t>(nt)) {
+    const int32_t t = static_cast<int32_t>(first_duplicate);
+    int32_t s2 = kNoTet;
+    for (int f = 0; f < 4 && s2 == kNoTet; ++f) {
+      const int32_t o = nb[t][f];
+      if (o != kNoTet && LocalIndex(mesh.tets[o], mesh.tets[t][f]) >= 0) s2 = o;
     }
+    if (error) *error = {FaceMatchError::kDuplicateTet, {}, {t, s2}};
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "tets %d and %d have the same four vertices (duplicate tet)", std::min(t, s2) + 1,
+        std::max(t, s2) + 1));
   }
   return nb;
 }

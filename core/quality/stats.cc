@@ -98,8 +98,14 @@ QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbo
     s.q_avg = q_sum / static_cast<double>(nt);
     s.edge_length_mean = e_sum / (6.0 * static_cast<double>(nt));
   }
+  LabelStats* l_cache = nullptr;  // labels come in runs: look the map up once per run
+  int32_t label_cache = 0;
   for (int64_t t = 0; t < nt; ++t) {
-    LabelStats& l = s.per_label[mesh.labels[t]];
+    if (l_cache == nullptr || mesh.labels[t] != label_cache) {
+      label_cache = mesh.labels[t];
+      l_cache = &s.per_label[label_cache];
+    }
+    LabelStats& l = *l_cache;
     ++l.tets;
     l.volume += vol[t];
     s.total_volume += vol[t];
