@@ -1,8 +1,7 @@
-// core/io/mesh_io.h before core/pipeline: options.h declares a function ValidateOptions that
-// hides the struct ValidateOptions of validate.h once declared.
+#include "server/mesh_convert.h"
+
 #include "core/io/mesh_io.h"
 #include "core/mesh/validate.h"
-#include "server/mesh_convert.h"
 
 #include <cstring>
 

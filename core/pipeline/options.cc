@@ -162,7 +162,7 @@ std::string GetOption(const ImproveOptions& options, absl::string_view name) {
   return e ? FormatValue(options, e->member) : std::string();
 }
 
-absl::Status ValidateOptions(const ImproveOptions& options) {
+absl::Status ValidateImproveOptions(const ImproveOptions& options) {
   for (const Entry& e : Entries()) {
     ImproveOptions copy;
     absl::Status s = SetOption(copy, e.info.name, FormatValue(options, e.member));

@@ -71,6 +71,6 @@ const std::vector<OptionInfo>& OptionTable();
 absl::Status SetOption(ImproveOptions& options, absl::string_view name, absl::string_view value);
 std::string GetOption(const ImproveOptions& options, absl::string_view name);
 // Checks every option against its range (for options filled in by code).
-absl::Status ValidateOptions(const ImproveOptions& options);
+absl::Status ValidateImproveOptions(const ImproveOptions& options);
 
 }  // namespace tetflow

@@ -2,6 +2,8 @@
 // iterations, reporting after every step.
 #include "core/pipeline/pipeline.h"
 
+#include "core/mesh/file_triangles.h"
+
 #include <omp.h>
 
 #include <algorithm>
@@ -96,7 +98,7 @@ std::string StepReportOneLine(const StepReport& r) {
 
 absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions& options,
                                       const StepCallback& on_step, const CancelCheck& cancelled) {
-  if (absl::Status s = ValidateOptions(options); !s.ok()) return s;
+  if (absl::Status s = ValidateImproveOptions(options); !s.ok()) return s;
   const auto t_start = Clock::now();
   const bool surface_only = mesh.is_surface_only();
   if (!surface_only && mesh.tets.empty())
@@ -315,6 +317,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
   }
   diag.max_displacement = MaxDisplacement(input_points, mesh.points);
+  // Triangles the input file carried follow the flips, so a written file stays consistent.
+  if (!surface_only) diag.counters["file_triangles_replaced"] = int64_t(RefreshFileTriangles(mesh));
   report("final", result.iterations, 0, &diag);
   result.final = stats;
   return result;

@@ -152,7 +152,7 @@ TEST(Options, EveryOptionHasDocRangeAndRoundTrips) {
       EXPECT_FALSE(SetOption(o, i.name, "1e9").ok()) << i.name;
     }
   }
-  EXPECT_TRUE(ValidateOptions(o).ok());
+  EXPECT_TRUE(ValidateImproveOptions(o).ok());
   auto bad = SetOption(o, "interior_objective", "magic");
   EXPECT_FALSE(bad.ok());
   EXPECT_NE(std::string(bad.message()).find("interior_objective"), std::string::npos);

@@ -7,6 +7,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "absl/strings/str_split.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
@@ -69,7 +70,15 @@ std::unique_ptr<client::Client> ConnectFromArgs(const ParsedArgs& p, const std::
       *exit_code = kIoError;
       return nullptr;
     }
-    o.token = std::string(absl::StripAsciiWhitespace(*t));
+    // The server's token file has lines "TOKEN [TENANT]": take the first word of the first
+    // line that is not blank or a comment, so one file serves both.
+    o.token.clear();
+    for (absl::string_view line : absl::StrSplit(*t, '\n')) {
+      line = absl::StripAsciiWhitespace(line);
+      if (line.empty() || line[0] == '#') continue;
+      o.token = std::string(line.substr(0, line.find_first_of(" \t")));
+      break;
+    }
   } else if (const char* env = std::getenv("TETFLOW_TOKEN")) {
     o.token = std::string(absl::StripAsciiWhitespace(env));
   }

@@ -34,7 +34,13 @@ def channel_credentials(tls):
 
 
 def read_token_file(path) -> str:
-    return pathlib.Path(path).read_text().strip()
+    """The first word of the first non-blank, non-comment line: the server's token file has
+    lines "TOKEN [TENANT]", so one file serves both."""
+    for line in pathlib.Path(path).read_text().splitlines():
+        line = line.strip()
+        if line and not line.startswith("#"):
+            return line.split()[0]
+    return ""
 
 
 class Backoff:
