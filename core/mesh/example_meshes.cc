@@ -28,9 +28,7 @@ int PhantomLabel(double x, double y, double z) {
 
 }  // namespace
 
-SegmentedMesh MakeVoxelPhantom(const PhantomOptions& o) {
-  const int n = std::max(1, o.n);
-  const double h = 1.0 / n;
+SegmentedMesh MakeLabeledGrid(int n, double h, const std::function<int(int, int, int)>& label) {
   SegmentedMesh m;
   auto id = [n](int i, int j, int k) { return (k * (n + 1) + j) * (n + 1) + i; };
   for (int k = 0; k <= n; ++k)
@@ -40,7 +38,7 @@ SegmentedMesh MakeVoxelPhantom(const PhantomOptions& o) {
   for (int k = 0; k < n; ++k)
     for (int j = 0; j < n; ++j)
       for (int i = 0; i < n; ++i) {
-        const int label = PhantomLabel((i + 0.5) * h, (j + 0.5) * h, (k + 0.5) * h);
+        const int l = label ? label(i, j, k) : 1;
         for (const auto& p : perms) {
           int c[3] = {i, j, k};
           Tet t;
@@ -52,9 +50,19 @@ SegmentedMesh MakeVoxelPhantom(const PhantomOptions& o) {
           if (Orient3d(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]) < 0)
             std::swap(t[2], t[3]);
           m.tets.push_back(t);
-          m.labels.push_back(label);
+          m.labels.push_back(l);
         }
       }
+  return m;
+}
+
+SegmentedMesh MakeVoxelPhantom(const PhantomOptions& o) {
+  const int n = std::max(1, o.n);
+  const double h = 1.0 / n;
+  SegmentedMesh m = MakeLabeledGrid(n, h, [h](int i, int j, int k) {
+    return PhantomLabel((i + 0.5) * h, (j + 0.5) * h, (k + 0.5) * h);
+  });
+  auto id = [n](int i, int j, int k) { return (k * (n + 1) + j) * (n + 1) + i; };
   if (o.jitter > 0) {
     // Kuhn tets of a unit cube stay positive for moves below 1/6 of the voxel size per
     // coordinate (a conservative bound); larger requests are clamped to it.
