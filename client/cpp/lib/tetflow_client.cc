@@ -166,6 +166,14 @@ void Client::Prepare(grpc::ClientContext& ctx, double deadline_seconds) const {
   }
 }
 
+grpc::Status Client::Unary(const std::function<grpc::Status(grpc::ClientContext*)>& call) const {
+  return Retry([&] {
+    grpc::ClientContext ctx;
+    Prepare(ctx, options_.deadline_seconds);
+    return call(&ctx);
+  });
+}
+
 grpc::Status Client::Retry(const std::function<grpc::Status()>& call) const {
   Backoff backoff(options_.retry_seconds, options_.initial_backoff_seconds,
                   options_.max_backoff_seconds);
@@ -303,11 +311,7 @@ absl::StatusOr<v1::Job> Client::GetJob(const std::string& job_id) {
   v1::GetJobRequest req;
   req.set_job_id(job_id);
   v1::Job job;
-  grpc::Status s = Retry([&] {
-    grpc::ClientContext ctx;
-    Prepare(ctx, options_.deadline_seconds);
-    return stub_->GetJob(&ctx, req, &job);
-  });
+  grpc::Status s = Unary([&](grpc::ClientContext* ctx) { return stub_->GetJob(ctx, req, &job); });
   if (!s.ok()) return FromGrpc(s);
   return job;
 }
@@ -319,11 +323,7 @@ absl::StatusOr<std::vector<v1::Job>> Client::ListJobs(const std::vector<v1::JobS
   for (v1::JobState st : states) req.add_states(st);
   while (true) {
     v1::ListJobsResponse resp;
-    grpc::Status s = Retry([&] {
-      grpc::ClientContext ctx;
-      Prepare(ctx, options_.deadline_seconds);
-      return stub_->ListJobs(&ctx, req, &resp);
-    });
+    grpc::Status s = Unary([&](grpc::ClientContext* ctx) { return stub_->ListJobs(ctx, req, &resp); });
     if (!s.ok()) return FromGrpc(s);
     for (auto& j : *resp.mutable_jobs()) out.push_back(std::move(j));
     if (resp.next_page_token().empty()) return out;
@@ -335,11 +335,7 @@ absl::StatusOr<v1::Job> Client::Cancel(const std::string& job_id) {
   v1::CancelJobRequest req;
   req.set_job_id(job_id);
   v1::Job job;
-  grpc::Status s = Retry([&] {
-    grpc::ClientContext ctx;
-    Prepare(ctx, options_.deadline_seconds);
-    return stub_->CancelJob(&ctx, req, &job);
-  });
+  grpc::Status s = Unary([&](grpc::ClientContext* ctx) { return stub_->CancelJob(ctx, req, &job); });
   if (!s.ok()) return FromGrpc(s);
   return job;
 }
@@ -348,31 +344,19 @@ absl::Status Client::Delete(const std::string& job_id) {
   v1::DeleteJobRequest req;
   req.set_job_id(job_id);
   v1::DeleteJobResponse resp;
-  return FromGrpc(Retry([&] {
-    grpc::ClientContext ctx;
-    Prepare(ctx, options_.deadline_seconds);
-    return stub_->DeleteJob(&ctx, req, &resp);
-  }));
+  return FromGrpc(Unary([&](grpc::ClientContext* ctx) { return stub_->DeleteJob(ctx, req, &resp); }));
 }
 
 absl::StatusOr<v1::DescribeOptionsResponse> Client::DescribeOptions() {
   v1::DescribeOptionsResponse resp;
-  grpc::Status s = Retry([&] {
-    grpc::ClientContext ctx;
-    Prepare(ctx, options_.deadline_seconds);
-    return stub_->DescribeOptions(&ctx, v1::DescribeOptionsRequest(), &resp);
-  });
+  grpc::Status s = Unary([&](grpc::ClientContext* ctx) { return stub_->DescribeOptions(ctx, v1::DescribeOptionsRequest(), &resp); });
   if (!s.ok()) return FromGrpc(s);
   return resp;
 }
 
 absl::StatusOr<v1::ServerInfo> Client::GetServerInfo() {
   v1::ServerInfo resp;
-  grpc::Status s = Retry([&] {
-    grpc::ClientContext ctx;
-    Prepare(ctx, options_.deadline_seconds);
-    return stub_->GetServerInfo(&ctx, v1::GetServerInfoRequest(), &resp);
-  });
+  grpc::Status s = Unary([&](grpc::ClientContext* ctx) { return stub_->GetServerInfo(ctx, v1::GetServerInfoRequest(), &resp); });
   if (!s.ok()) return FromGrpc(s);
   return resp;
 }

@@ -168,6 +168,8 @@ class Client {
   // Runs `call` (returning grpc::Status) until it succeeds, fails with something other than
   // UNAVAILABLE, or the retry budget is spent.
   grpc::Status Retry(const std::function<grpc::Status()>& call) const;
+  // One unary RPC under Retry, each attempt with a fresh context and the per-call deadline.
+  grpc::Status Unary(const std::function<grpc::Status(grpc::ClientContext*)>& call) const;
   absl::StatusOr<v1::Job> SubmitStream(v1::SubmitHeader header,
                                        const std::function<bool(v1::MeshChunk&)>& next_chunk,
                                        const std::function<void()>& rewind);
