@@ -190,7 +190,9 @@ absl::StatusOr<SegmentedMesh> Finish(ParsedMesh& p, const std::string& path, siz
       if (!first) first = t;
       return t < p.tet_where.size() ? io::WhereText(p, p.tet_where[t]) : std::string();
     };
-    absl::Status s = ValidateAndOrient(p.mesh, options.validate, where, &vr);
+    absl::Status s = ValidateAndOrient(p.mesh, options.validate, where, &vr,
+                                       options.keep_neighbors && report ? &report->neighbors
+                                                                        : nullptr);
     if (!s.ok()) {
       std::string at;
       if (first && *first < p.tet_where.size()) {

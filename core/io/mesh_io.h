@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "absl/status/statusor.h"
+#include "core/mesh/adjacency.h"
 #include "core/mesh/segmented_mesh.h"
 #include "core/mesh/validate.h"
 
@@ -34,6 +35,9 @@ struct ReadOptions {
   MeshFormat format = MeshFormat::kAuto;
   ValidateOptions validate;
   bool skip_validation = false;  // for tools that want the raw file content
+  // Keep the tet neighbours that validation builds in ReadReport::neighbors (ComputeStats and
+  // the engine can take them instead of building them again).
+  bool keep_neighbors = false;
 };
 
 struct ReadReport {
@@ -41,6 +45,7 @@ struct ReadReport {
   size_t bytes = 0;                   // bytes parsed (uncompressed)
   size_t reoriented = 0;              // tets flipped to positive orientation
   std::vector<std::string> ignored;   // sections/keywords knowingly ignored, one line each
+  TetNeighbors neighbors;             // with keep_neighbors and validation; empty otherwise
 };
 
 // Errors are InvalidArgument (bad content) or NotFound/PermissionDenied (file), and their

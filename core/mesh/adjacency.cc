@@ -21,89 +21,179 @@ VertexTets BuildVertexTets(const SegmentedMesh& mesh) {
 }
 
 namespace {
+
+// A tet face keyed by its sorted vertices a < b < c; id = tet * 4 + local face.
 struct FaceRecord {
-  int32_t b, c;  // the two larger vertices of the sorted face
-  int32_t id;    // tet * 4 + local face
-  bool operator<(const FaceRecord& o) const {
-    if (b != o.b) return b < o.b;
-    if (c != o.c) return c < o.c;
-    return id < o.id;
-  }
+  int32_t a, b, c;
+  uint32_t id;
 };
+
+// The four faces of tet t as sorted triples, face f opposite local vertex f: the tet's vertices
+// are sorted once and face f is the sorted list without vertex f.
+inline void TetFaces(const Tet& v, uint32_t t, FaceRecord out[4]) {
+  int32_t s[4] = {v[0], v[1], v[2], v[3]};
+  int l[4] = {0, 1, 2, 3};  // local index of s[i]
+  auto cswap = [&](int i, int j) {
+    if (s[i] > s[j]) {
+      std::swap(s[i], s[j]);
+      std::swap(l[i], l[j]);
+    }
+  };
+  cswap(0, 1), cswap(2, 3), cswap(0, 2), cswap(1, 3), cswap(1, 2);
+  out[l[0]] = {s[1], s[2], s[3], t * 4 + l[0]};
+  out[l[1]] = {s[0], s[2], s[3], t * 4 + l[1]};
+  out[l[2]] = {s[0], s[1], s[3], t * 4 + l[2]};
+  out[l[3]] = {s[0], s[1], s[2], t * 4 + l[3]};
+}
+
+// The first face (lowest a, then b, c) found with three or more tets.
+struct BadFace {
+  int64_t a = -1;
+  int32_t b = 0, c = 0;
+  std::vector<int32_t> tets;
+};
+
 }  // namespace
 
 absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMatchError* error) {
-  const size_t nv = mesh.points.size();
-  const size_t nt = mesh.tets.size();
-  // Faces are matched in buckets by their smallest vertex. A bucket's faces are generated from
-  // that vertex's tets (vertex->tets rows), so no global face table is scattered in memory.
-  const VertexTets vt = BuildVertexTets(mesh);
-  auto bucket_faces = [&](int64_t v, std::vector<FaceRecord>& rec) {
-    rec.clear();
-    for (int32_t t : vt.of(static_cast<int32_t>(v))) {
-      const Tet& tet = mesh.tets[t];
-      for (int f = 0; f < 4; ++f) {
-        int32_t a = tet[kTetFaces[f][0]], b = tet[kTetFaces[f][1]], c = tet[kTetFaces[f][2]];
-        if (a > b) std::swap(a, b);
-        if (b > c) std::swap(b, c);
-        if (a > b) std::swap(a, b);
-        if (a == v) rec.push_back({b, c, static_cast<int32_t>(t * 4 + f)});
+  const int64_t nv = static_cast<int64_t>(mesh.points.size());
+  const int64_t nt = static_cast<int64_t>(mesh.tets.size());
+  if (nt >= (int64_t{1} << 30))
+    return absl::InvalidArgumentError(
+        absl::StrFormat("%d tets: face matching supports fewer than 2^30 tets", nt));
+  // Faces are matched in buckets by their smallest vertex a. They are first distributed, in tet
+  // order, into partitions of 2^shift consecutive vertices (few enough partitions that the
+  // scattered writes stream), then each partition, which fits in cache, is counting-sorted by
+  // a, each bucket sorted by (b, c) and equal faces paired. Only the tets are read, once per
+  // pass and in order; the result does not depend on the thread count.
+  int shift = 0;
+  while ((nv >> shift) >= 512) ++shift;
+  const int64_t nparts = (nv >> shift) + 1;
+  constexpr int64_t kChunkTets = 1 << 16;
+  const int64_t nchunks = std::max<int64_t>(1, (nt + kChunkTets - 1) / kChunkTets);
+  // counts[k * nparts + p]: faces of chunk k in partition p; then the chunk's write position.
+  std::vector<int64_t> counts(nchunks * nparts, 0);
+  int64_t bad_index = -1;
+#pragma omp parallel for schedule(dynamic, 1) reduction(max : bad_index)
+  for (int64_t k = 0; k < nchunks; ++k) {
+    int64_t* c = counts.data() + k * nparts;
+    const int64_t end = std::min(nt, (k + 1) * kChunkTets);
+    for (int64_t t = k * kChunkTets; t < end; ++t) {
+      const Tet& v = mesh.tets[t];
+      const uint32_t lo = static_cast<uint32_t>(std::min(std::min(v[0], v[1]), std::min(v[2], v[3])));
+      const uint32_t hi = static_cast<uint32_t>(std::max(std::max(v[0], v[1]), std::max(v[2], v[3])));
+      if (hi >= static_cast<uint64_t>(nv) || lo >= static_cast<uint64_t>(nv)) {
+        bad_index = std::max(bad_index, t);
+        continue;
       }
+      FaceRecord f[4];
+      TetFaces(v, static_cast<uint32_t>(t), f);
+      for (int i = 0; i < 4; ++i) ++c[f[i].a >> shift];
     }
-    std::sort(rec.begin(), rec.end());
-  };
-  TetNeighbors nb(nt, {kNoTet, kNoTet, kNoTet, kNoTet});
-  // The first error in vertex order wins, so the message is the same whatever the thread count.
-  int64_t first_bad_vertex = static_cast<int64_t>(nv);
-  int64_t first_duplicate = static_cast<int64_t>(nt);
-#pragma omp parallel reduction(min : first_bad_vertex, first_duplicate)
+  }
+  if (bad_index >= 0)
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "tet %d has a vertex index out of range 1..%d", bad_index + 1, nv));
+  std::vector<int64_t> part_begin(nparts + 1, 0);
   {
-    std::vector<FaceRecord> rec;
-#pragma omp for schedule(dynamic, 4096)
-    for (int64_t v = 0; v < static_cast<int64_t>(nv); ++v) {
-      bucket_faces(v, rec);
-      const FaceRecord* begin = rec.data();
-      const FaceRecord* end = rec.data() + rec.size();
-      for (const FaceRecord* p = begin; p < end;) {
-        const FaceRecord* q = p + 1;
-        while (q < end && q->b == p->b && q->c == p->c) ++q;
-        if (q - p == 2) {
-          const int32_t t = p->id / 4, u = (p + 1)->id / 4;
-          nb[t][p->id % 4] = u;
-          nb[u][(p + 1)->id % 4] = t;
-          // Two tets on one face with the same opposite vertex are the same tet twice.
-          if (mesh.tets[t][p->id % 4] == mesh.tets[u][(p + 1)->id % 4])
-            first_duplicate = std::min<int64_t>(first_duplicate, std::min(t, u));
-        } else if (q - p > 2) {
-          first_bad_vertex = std::min<int64_t>(first_bad_vertex, v);
+    int64_t pos = 0;
+    for (int64_t p = 0; p < nparts; ++p) {
+      part_begin[p] = pos;
+      for (int64_t k = 0; k < nchunks; ++k) {
+        const int64_t n = counts[k * nparts + p];
+        counts[k * nparts + p] = pos;
+        pos += n;
+      }
+    }
+    part_begin[nparts] = pos;
+  }
+  std::vector<FaceRecord> rec(static_cast<size_t>(4 * nt));
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int64_t k = 0; k < nchunks; ++k) {
+    int64_t* w = counts.data() + k * nparts;
+    const int64_t end = std::min(nt, (k + 1) * kChunkTets);
+    for (int64_t t = k * kChunkTets; t < end; ++t) {
+      FaceRecord f[4];
+      TetFaces(mesh.tets[t], static_cast<uint32_t>(t), f);
+      for (int i = 0; i < 4; ++i) rec[w[f[i].a >> shift]++] = f[i];
+    }
+  }
+  std::vector<int64_t>().swap(counts);
+
+  TetNeighbors nb(nt, {kNoTet, kNoTet, kNoTet, kNoTet});
+  std::vector<BadFace> bad(nparts);
+  int64_t first_duplicate = nt;
+  const int64_t span = int64_t{1} << shift;
+#pragma omp parallel reduction(min : first_duplicate)
+  {
+    std::vector<FaceRecord> buf;
+    std::vector<int64_t> start(span + 1);
+#pragma omp for schedule(dynamic, 1)
+    for (int64_t p = 0; p < nparts; ++p) {
+      const FaceRecord* in = rec.data() + part_begin[p];
+      const int64_t n = part_begin[p + 1] - part_begin[p];
+      if (n == 0) continue;
+      const int32_t base = static_cast<int32_t>(p << shift);
+      // Counting sort by a (stable: ids stay increasing within a bucket).
+      std::fill(start.begin(), start.end(), 0);
+      for (int64_t i = 0; i < n; ++i) ++start[in[i].a - base + 1];
+      for (int64_t i = 0; i < span; ++i) start[i + 1] += start[i];
+      buf.resize(n);
+      for (int64_t i = 0; i < n; ++i) buf[start[in[i].a - base]++] = in[i];
+      // start[i] is now the end of bucket i.
+      int64_t lo = 0;
+      for (int64_t i = 0; i < span && lo < n; ++i) {
+        const int64_t hi = start[i];
+        FaceRecord* bucket = buf.data() + lo;
+        const int64_t m = hi - lo;
+        lo = hi;
+        if (m < 2) continue;
+        // Stable insertion sort by (b, c): small buckets (a vertex's faces where it is the
+        // smallest, about a dozen).
+        for (int64_t x = 1; x < m; ++x) {
+          const FaceRecord r = bucket[x];
+          int64_t y = x;
+          while (y > 0 && (bucket[y - 1].b > r.b || (bucket[y - 1].b == r.b && bucket[y - 1].c > r.c))) {
+            bucket[y] = bucket[y - 1];
+            --y;
+          }
+          bucket[y] = r;
         }
-        p = q;
+        for (int64_t x = 0; x < m;) {
+          int64_t y = x + 1;
+          while (y < m && bucket[y].b == bucket[x].b && bucket[y].c == bucket[x].c) ++y;
+          if (y - x == 2) {
+            const uint32_t i0 = bucket[x].id, i1 = bucket[x + 1].id;
+            const int32_t t = static_cast<int32_t>(i0 / 4), u = static_cast<int32_t>(i1 / 4);
+            nb[t][i0 % 4] = u;
+            nb[u][i1 % 4] = t;
+            // Two tets on one face with the same opposite vertex are the same tet twice.
+            if (mesh.tets[t][i0 % 4] == mesh.tets[u][i1 % 4])
+              first_duplicate = std::min<int64_t>(first_duplicate, std::min(t, u));
+          } else if (y - x > 2 && bad[p].a < 0) {
+            BadFace& b = bad[p];
+            b.a = bucket[x].a;
+            b.b = bucket[x].b;
+            b.c = bucket[x].c;
+            for (int64_t z = x; z < y; ++z) b.tets.push_back(static_cast<int32_t>(bucket[z].id / 4));
+          }
+          x = y;
+        }
       }
     }
   }
-  if (first_bad_vertex < static_cast<int64_t>(nv)) {
-    const int64_t v = first_bad_vertex;
-    std::vector<FaceRecord> rec;
-    bucket_faces(v, rec);
-    FaceRecord* begin = rec.data();
-    FaceRecord* end = rec.data() + rec.size();
-    for (FaceRecord* p = begin; p < end;) {
-      FaceRecord* q = p + 1;
-      while (q < end && q->b == p->b && q->c == p->c) ++q;
-      if (q - p > 2) {
-        std::vector<int32_t> tets;
-        for (FaceRecord* r = p; r < q; ++r) tets.push_back(r->id / 4);
-        if (error) *error = {FaceMatchError::kFaceSharedBy3, {static_cast<int32_t>(v), p->b, p->c}, tets};
-        return absl::InvalidArgumentError(absl::StrFormat(
-            "face (%d %d %d) is shared by %d tets (tets %d and %d and %d%s); a conforming mesh "
-            "has at most two tets on a face",
-            v + 1, p->b + 1, p->c + 1, q - p, tets[0] + 1, tets[1] + 1, tets[2] + 1,
-            q - p > 3 ? " ..." : ""));
-      }
-      p = q;
-    }
+  std::vector<FaceRecord>().swap(rec);
+  for (const BadFace& b : bad) {
+    if (b.a < 0) continue;
+    const std::vector<int32_t>& tets = b.tets;
+    if (error) *error = {FaceMatchError::kFaceSharedBy3, {static_cast<int32_t>(b.a), b.b, b.c}, tets};
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "face (%d %d %d) is shared by %d tets (tets %d and %d and %d%s); a conforming mesh "
+        "has at most two tets on a face",
+        b.a + 1, b.b + 1, b.c + 1, tets.size(), tets[0] + 1, tets[1] + 1, tets[2] + 1,
+        tets.size() > 3 ? " ..." : ""));
   }
-  if (first_duplicate < static_cast<int64_t>(nt)) {
+  if (first_duplicate < nt) {
     const int32_t t = static_cast<int32_t>(first_duplicate);
     int32_t s2 = kNoTet;
     for (int f = 0; f < 4 && s2 == kNoTet; ++f) {

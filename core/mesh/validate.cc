@@ -19,7 +19,8 @@ std::string At(const TetLocator& where, size_t t) {
 }  // namespace
 
 absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& options,
-                               const TetLocator& where, ValidateReport* report) {
+                               const TetLocator& where, ValidateReport* report,
+                               TetNeighbors* neighbors) {
   ValidateReport local;
   ValidateReport& r = report ? *report : local;
   r = {};
@@ -78,6 +79,7 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
     }
     return absl::InvalidArgumentError(msg);
   }
+  if (neighbors) *neighbors = *std::move(nb);
   return absl::OkStatus();
 }
 

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "absl/status/status.h"
+#include "core/mesh/adjacency.h"
 #include "core/mesh/segmented_mesh.h"
 
 namespace tetflow {
@@ -28,8 +29,11 @@ using TetLocator = std::function<std::string(size_t)>;
 // orientation (a negative tet is reordered by swapping its last two vertices and counted), zero
 // volume (see orientation.h for the tolerance), duplicate tets, faces shared by 3+ tets.
 // Triangles, when present, are checked for ids in range. The first problem found is returned,
-// naming the tet (1-based, in file order) and `where(t)`.
+// naming the tet (1-based, in file order) and `where(t)`. The face matching builds the tet
+// neighbours; when `neighbors` is given they are kept there (for the oriented tets), so that
+// callers need not build them again.
 absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& options,
-                               const TetLocator& where, ValidateReport* report);
+                               const TetLocator& where, ValidateReport* report,
+                               TetNeighbors* neighbors = nullptr);
 
 }  // namespace tetflow

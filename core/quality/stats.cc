@@ -5,6 +5,7 @@
 #include <limits>
 #include <numbers>
 
+#include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_format.h"
 #include "core/quality/tet_quality.h"
@@ -13,19 +14,53 @@ namespace tetflow {
 namespace {
 
 constexpr int64_t kBlock = 16384;
+constexpr int64_t kPrefetch = 12;  // tets ahead
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 // The paper's bins, compared as numpy.histogram does (right edge of the last bin closed).
 constexpr std::array<double, 4> kQEdges = {0.2, 0.4, 0.6, 0.8};
 
+// cos(k degrees), k = 0..180: an angle is in histogram bin k when cos(k) >= its cosine >
+// cos(k + 1).
+struct CosineEdges {
+  std::array<double, 181> c;
+  CosineEdges() {
+    for (int k = 0; k <= 180; ++k) c[k] = std::cos(k * std::numbers::pi / 180.0);
+    c[90] = 0.0;  // cos(pi/2) rounds to 6e-17
+    c[180] = -1.0;
+  }
+};
+const CosineEdges& Edges() {
+  static const CosineEdges e;
+  return e;
+}
+
+// The 1-degree bin of an angle given by its cosine: the largest k in 0..179 with
+// cos(k deg) >= cosine (a branch-free binary search).
+inline int DegreeBin(const std::array<double, 181>& edges, double cosine) {
+  int k = 0;
+  for (int step = 128; step > 0; step >>= 1) {
+    const int m = k + step;
+    k = (m <= 180 && edges[m] >= cosine) ? m : k;
+  }
+  return std::min(k, 179);
+}
+
 struct Partial {
   double q_min = std::numeric_limits<double>::infinity();
   double q_max = -std::numeric_limits<double>::infinity();
-  double q_sum = 0, edge_sum = 0;
+  double q_sum = 0, edge_sum = 0, volume = 0;
   double d_min = std::numeric_limits<double>::infinity(), d_max = 0;
   std::array<int64_t, 5> bins{};
   std::array<int64_t, 4> below{};
   int64_t above160 = 0, above170 = 0, inverted = 0;
   std::array<int64_t, 180> hist{};
+  // Per label: tet count and volume, summed in tet order.
+  absl::flat_hash_map<int32_t, LabelStats> per_label;
+  // Interface faces of this block's tets (each counted once: by the lower tet, or by the tet
+  // when the other side is the exterior).
+  int64_t interface_triangles = 0;
+  double interface_area = 0, exterior_area = 0;
+  std::vector<uint64_t> pairs;  // (lo << 32) | hi, sorted and unique at the end of the block
 };
 
 }  // namespace
@@ -36,46 +71,86 @@ QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbo
   s.tets = static_cast<int64_t>(mesh.tets.size());
   s.dihedral_histogram.assign(180, 0);
   const int64_t nt = s.tets;
+  TetNeighbors built;
+  if (neighbors == nullptr || neighbors->size() != mesh.tets.size()) {
+    auto nb = BuildTetNeighbors(mesh);
+    if (nb.ok()) built = *std::move(nb);
+    neighbors = &built;
+  }
+  // The interface summary needs neighbours; without them (a non-conforming mesh) it is 0.
+  const bool with_interfaces = neighbors->size() == mesh.tets.size();
   const int64_t nblocks = (nt + kBlock - 1) / kBlock;
   std::vector<Partial> parts(nblocks);
-  std::vector<double> vol(nt);
   const auto& P = mesh.points;
+  const auto& edges = Edges().c;
 #pragma omp parallel for schedule(dynamic, 1)
   for (int64_t b = 0; b < nblocks; ++b) {
     Partial& p = parts[b];
     const int64_t end = std::min(nt, (b + 1) * kBlock);
+    int32_t last_label = 0;
+    LabelStats* last = nullptr;  // the entry of last_label (the map does not grow between)
     for (int64_t t = b * kBlock; t < end; ++t) {
+      // The points and neighbour labels of a tet a few ahead are fetched early: they are
+      // scattered in memory unless the file orders its tets spatially.
+      if (t + kPrefetch < end) {
+        const Tet& w = mesh.tets[t + kPrefetch];
+        for (int i = 0; i < 4; ++i) __builtin_prefetch(P[w[i]].data());
+        if (with_interfaces)
+          for (int32_t o : (*neighbors)[t + kPrefetch])
+            if (o != kNoTet) __builtin_prefetch(&mesh.labels[o]);
+      }
       const Tet& v = mesh.tets[t];
       const Vec3 &a = P[v[0]], &bb = P[v[1]], &c = P[v[2]], &d = P[v[3]];
       const double V = SignedVolume(a, bb, c, d);
       const double ss = SumSquaredEdges(a, bb, c, d);
-      vol[t] = V;
       double q = ss > 0 ? kLiuJoeConstant * V / (ss * std::sqrt(ss)) : 0.0;
       if (std::isnan(q)) q = 0.0;
       p.q_min = std::min(p.q_min, q);
       p.q_max = std::max(p.q_max, q);
       p.q_sum += q;
+      p.volume += V;
       int bin = 0;
       while (bin < 4 && q >= kQEdges[bin]) ++bin;
       ++p.bins[bin];
       if (V <= 0) ++p.inverted;
       for (const auto& e : kTetEdges) p.edge_sum += (P[v[e[1]]] - P[v[e[0]]]).norm();
-      const auto ang = DihedralAngles(a, bb, c, d);
-      double lo = 180, hi = 0;
-      for (double x : ang) {
-        const double deg = x * kRadToDeg;
-        lo = std::min(lo, deg);
-        hi = std::max(hi, deg);
-        ++p.hist[std::clamp(static_cast<int>(deg), 0, 179)];
-      }
+      const DihedralSummary dh = SummarizeDihedrals(a, bb, c, d);
+      for (double x : dh.cosine) ++p.hist[DegreeBin(edges, x)];
+      const double lo = dh.min * kRadToDeg, hi = dh.max * kRadToDeg;
       p.d_min = std::min(p.d_min, lo);
       p.d_max = std::max(p.d_max, hi);
       for (int k = 0; k < 4; ++k)
         if (lo < kDihedralThresholdsDeg[k]) ++p.below[k];
       if (hi > 160) ++p.above160;
       if (hi > 170) ++p.above170;
+      const int32_t la = mesh.labels[t];
+      if (la != last_label || last == nullptr) {
+        last_label = la;
+        last = &p.per_label[la];
+      }
+      ++last->tets;
+      last->volume += V;
+      if (!with_interfaces) continue;
+      for (int f = 0; f < 4; ++f) {
+        const int32_t o = (*neighbors)[t][f];
+        if (o != kNoTet && o < t) continue;
+        const int32_t lb = o == kNoTet ? 0 : mesh.labels[o];
+        if (la == lb) continue;
+        const auto& fv = kTetFaces[f];
+        const double area =
+            0.5 * (P[v[fv[1]]] - P[v[fv[0]]]).cross(P[v[fv[2]]] - P[v[fv[0]]]).norm();
+        ++p.interface_triangles;
+        (lb == 0 ? p.exterior_area : p.interface_area) += area;
+        const uint32_t l0 = static_cast<uint32_t>(std::min(la, lb));
+        const uint32_t l1 = static_cast<uint32_t>(std::max(la, lb));
+        const uint64_t key = (uint64_t{l0} << 32) | l1;
+        if (p.pairs.empty() || p.pairs.back() != key) p.pairs.push_back(key);
+      }
     }
+    std::sort(p.pairs.begin(), p.pairs.end());
+    p.pairs.erase(std::unique(p.pairs.begin(), p.pairs.end()), p.pairs.end());
   }
+  absl::flat_hash_set<uint64_t> pairs;
   if (nt > 0) {
     s.q_min = std::numeric_limits<double>::infinity();
     s.q_max = -std::numeric_limits<double>::infinity();
@@ -86,6 +161,7 @@ QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbo
       s.q_max = std::max(s.q_max, p.q_max);
       q_sum += p.q_sum;
       e_sum += p.edge_sum;
+      s.total_volume += p.volume;
       s.dihedral_min = std::min(s.dihedral_min, p.d_min);
       s.dihedral_max = std::max(s.dihedral_max, p.d_max);
       for (int k = 0; k < 5; ++k) s.q_bins[k] += p.bins[k];
@@ -94,53 +170,24 @@ QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbo
       s.max_dihedral_above_170 += p.above170;
       s.inverted += p.inverted;
       for (int k = 0; k < 180; ++k) s.dihedral_histogram[k] += p.hist[k];
+      // Each label's partial sums are added in block order (the map's order does not matter).
+      for (const auto& [label, part] : p.per_label) {
+        LabelStats& l = s.per_label[label];
+        l.tets += part.tets;
+        l.volume += part.volume;
+      }
+      s.interface_triangles += p.interface_triangles;
+      s.interface_area += p.interface_area;
+      s.exterior_area += p.exterior_area;
+      pairs.insert(p.pairs.begin(), p.pairs.end());
     }
     s.q_avg = q_sum / static_cast<double>(nt);
     s.edge_length_mean = e_sum / (6.0 * static_cast<double>(nt));
   }
-  LabelStats* l_cache = nullptr;  // labels come in runs: look the map up once per run
-  int32_t label_cache = 0;
-  for (int64_t t = 0; t < nt; ++t) {
-    if (l_cache == nullptr || mesh.labels[t] != label_cache) {
-      label_cache = mesh.labels[t];
-      l_cache = &s.per_label[label_cache];
-    }
-    LabelStats& l = *l_cache;
-    ++l.tets;
-    l.volume += vol[t];
-    s.total_volume += vol[t];
-  }
   s.labels = static_cast<int64_t>(s.per_label.size());
-
-  TetNeighbors built;
-  if (neighbors == nullptr) {
-    auto nb = BuildTetNeighbors(mesh);
-    if (nb.ok()) built = *std::move(nb);
-    neighbors = &built;
-  }
-  if (neighbors->size() == mesh.tets.size()) {
-    absl::flat_hash_set<uint64_t> pairs;
-    for (int64_t t = 0; t < nt; ++t) {
-      for (int f = 0; f < 4; ++f) {
-        const int32_t o = (*neighbors)[t][f];
-        const int32_t la = mesh.labels[t];
-        const int32_t lb = o == kNoTet ? 0 : mesh.labels[o];
-        if (o != kNoTet && (o < t || la == lb)) continue;
-        const Tet& v = mesh.tets[t];
-        const auto& fv = kTetFaces[f];
-        const double area =
-            0.5 * (P[v[fv[1]]] - P[v[fv[0]]]).cross(P[v[fv[2]]] - P[v[fv[0]]]).norm();
-        ++s.interface_triangles;
-        (lb == 0 ? s.exterior_area : s.interface_area) += area;
-        const uint32_t lo = static_cast<uint32_t>(std::min(la, lb));
-        const uint32_t hi = static_cast<uint32_t>(std::max(la, lb));
-        pairs.insert((uint64_t{lo} << 32) | hi);
-      }
-    }
-    s.patches = static_cast<int64_t>(pairs.size());
-    for (uint64_t k : pairs)
-      if ((k >> 32) == 0) ++s.exterior_patches;
-  }
+  s.patches = static_cast<int64_t>(pairs.size());
+  for (uint64_t k : pairs)
+    if ((k >> 32) == 0) ++s.exterior_patches;
   return s;
 }
 

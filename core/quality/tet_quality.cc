@@ -30,6 +30,41 @@ std::array<double, 6> DihedralAngles(const Vec3& a, const Vec3& b, const Vec3& c
   return out;
 }
 
+namespace {
+// The two faces (opposite vertices k < l) that meet at each edge of kTetEdges.
+constexpr int kEdgeFaces[6][2] = {{2, 3}, {1, 3}, {1, 2}, {0, 3}, {0, 2}, {0, 1}};
+}  // namespace
+
+DihedralSummary SummarizeDihedrals(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
+  const Vec3* p[4] = {&a, &b, &c, &d};
+  Vec3 n[4];  // unit normals as in DihedralAngles
+  bool zero[4];
+  for (int i = 0; i < 4; ++i) {
+    const auto& f = kTetFaces[i];
+    const Vec3 v = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
+    const double len = v.norm();
+    n[i] = len > 0 ? Vec3(v / len) : Vec3::Zero();
+    zero[i] = n[i].isZero();
+  }
+  DihedralSummary s;
+  int lo = 0, hi = 0;
+  for (int e = 0; e < 6; ++e) {
+    const int k = kEdgeFaces[e][0], l = kEdgeFaces[e][1];
+    // cos(interior) = cos(pi - angle(n_k, n_l)) = -n_k . n_l
+    s.cosine[e] = zero[k] || zero[l] ? 1.0 : -n[k].dot(n[l]);
+    if (s.cosine[e] > s.cosine[lo]) lo = e;
+    if (s.cosine[e] < s.cosine[hi]) hi = e;
+  }
+  auto angle = [&](int e) {
+    const int k = kEdgeFaces[e][0], l = kEdgeFaces[e][1];
+    if (zero[k] || zero[l]) return 0.0;
+    return std::atan2(n[k].cross(n[l]).norm(), -n[k].dot(n[l]));
+  };
+  s.min = angle(lo);
+  s.max = hi == lo ? s.min : angle(hi);
+  return s;
+}
+
 DihedralRange DihedralMinMax(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
   const auto ang = DihedralAngles(a, b, c, d);
   return {*std::min_element(ang.begin(), ang.end()), *std::max_element(ang.begin(), ang.end())};

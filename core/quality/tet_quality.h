@@ -41,6 +41,18 @@ struct DihedralRange {
 };
 DihedralRange DihedralMinMax(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d);
 
+// The cosines of the six interior dihedral angles (kTetEdges order; 1, i.e. angle 0, at an
+// edge of a face of zero area) and the smallest and largest angle in radians. The extremes
+// are computed with atan2 exactly as DihedralAngles does, but only at the two edges of
+// largest and smallest cosine, so the other four angles need no trigonometry. Binning the
+// cosines against cos(k degrees) agrees with binning the angles except within rounding of a
+// bin edge.
+struct DihedralSummary {
+  std::array<double, 6> cosine;
+  double min, max;
+};
+DihedralSummary SummarizeDihedrals(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d);
+
 // Convenience overloads on a mesh tet.
 inline double TetQ(const SegmentedMesh& m, size_t t) {
   const Tet& v = m.tets[t];

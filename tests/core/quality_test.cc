@@ -1,7 +1,11 @@
 // Exact metric values on hand-made tets, and the statistics record on hand-made meshes.
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <numbers>
+#include <random>
 
+#include "absl/strings/str_format.h"
 #include "gtest/gtest.h"
 #include "core/mesh/adjacency.h"
 #include "core/mesh/orientation.h"
@@ -135,6 +139,180 @@ TEST(Adjacency, NeighborsOfACubeGridAreSymmetric) {
   VertexTets vt = BuildVertexTets(m);
   // The main diagonal of every unit cube is shared by all 6 of its tets.
   EXPECT_EQ(TetsAroundEdge(m, vt, 0, 1 + 4 + 16).size(), 6u);
+}
+
+// A cube grid with its vertices renumbered and its tets shuffled, so that faces meet in an
+// order unlike the generator's.
+SegmentedMesh ShuffledGrid(int n, unsigned seed) {
+  SegmentedMesh m = testing::CubeGrid(n, [](int i, int j, int k) { return 1 + (i + 2 * j + k) % 3; });
+  std::mt19937 rng(seed);
+  std::vector<int32_t> perm(m.points.size());
+  for (size_t i = 0; i < perm.size(); ++i) perm[i] = static_cast<int32_t>(i);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  std::vector<Vec3> pts(m.points.size());
+  for (size_t i = 0; i < perm.size(); ++i) pts[perm[i]] = m.points[i];
+  m.points = pts;
+  std::vector<size_t> order(m.tets.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::shuffle(order.begin(), order.end(), rng);
+  std::vector<Tet> tets;
+  std::vector<int32_t> labels;
+  for (size_t i : order) {
+    Tet t = m.tets[i];
+    for (int32_t& v : t) v = perm[v];
+    std::rotate(t.begin(), t.begin() + rng() % 3, t.begin() + 3);  // even: orientation kept
+    tets.push_back(t);
+    labels.push_back(m.labels[i]);
+  }
+  m.tets = tets;
+  m.labels = labels;
+  return m;
+}
+
+TEST(Adjacency, MatchesAMapOfSortedFaces) {
+  const SegmentedMesh m = ShuffledGrid(5, 11);
+  auto nb = BuildTetNeighbors(m);
+  ASSERT_TRUE(nb.ok()) << nb.status();
+  std::map<std::array<int32_t, 3>, std::vector<std::pair<int32_t, int>>> faces;
+  for (size_t t = 0; t < m.tets.size(); ++t)
+    for (int f = 0; f < 4; ++f) {
+      std::array<int32_t, 3> k = {m.tets[t][kTetFaces[f][0]], m.tets[t][kTetFaces[f][1]],
+                                  m.tets[t][kTetFaces[f][2]]};
+      std::sort(k.begin(), k.end());
+      faces[k].push_back({static_cast<int32_t>(t), f});
+    }
+  int64_t boundary = 0;
+  for (const auto& [k, v] : faces) {
+    ASSERT_LE(v.size(), 2u);
+    if (v.size() == 1) {
+      EXPECT_EQ((*nb)[v[0].first][v[0].second], kNoTet);
+      ++boundary;
+    } else {
+      EXPECT_EQ((*nb)[v[0].first][v[0].second], v[1].first);
+      EXPECT_EQ((*nb)[v[1].first][v[1].second], v[0].first);
+    }
+  }
+  EXPECT_EQ(boundary, 6 * 5 * 5 * 2);
+}
+
+TEST(Adjacency, ReportsTheFaceWithTheSmallestVertexSharedByThreeTets) {
+  SegmentedMesh m = ShuffledGrid(4, 5);
+  // Two extra tets on two different faces of the grid; the report names the face whose
+  // smallest vertex is lower, with its tets in increasing order.
+  const Vec3 apex(0.5, 0.5, 0.5);
+  m.points.push_back(apex);
+  const int32_t top = static_cast<int32_t>(m.points.size() - 1);
+  auto nb0 = BuildTetNeighbors(m);
+  ASSERT_TRUE(nb0.ok());
+  auto interior_face = [&](size_t t) {
+    int f = 0;
+    while ((*nb0)[t][f] == kNoTet) ++f;
+    return std::array<int32_t, 3>{m.tets[t][kTetFaces[f][0]], m.tets[t][kTetFaces[f][1]],
+                                  m.tets[t][kTetFaces[f][2]]};
+  };
+  std::array<int32_t, 3> fa = interior_face(10);
+  std::array<int32_t, 3> fb = interior_face(200);
+  m.tets.push_back({fb[0], fb[1], fb[2], top});
+  m.tets.push_back({fa[0], fa[1], fa[2], top});
+  m.labels.push_back(1);
+  m.labels.push_back(1);
+  FaceMatchError e;
+  auto nb = BuildTetNeighbors(m, &e);
+  ASSERT_FALSE(nb.ok());
+  std::sort(fa.begin(), fa.end());
+  std::sort(fb.begin(), fb.end());
+  const std::array<int32_t, 3> want = std::min(fa, fb);
+  EXPECT_EQ(e.kind, FaceMatchError::kFaceSharedBy3);
+  EXPECT_EQ(e.face, want);
+  ASSERT_EQ(e.tets.size(), 3u);
+  EXPECT_TRUE(std::is_sorted(e.tets.begin(), e.tets.end()));
+  EXPECT_EQ(e.tets.back(), want == fa ? static_cast<int32_t>(m.tets.size() - 1)
+                                      : static_cast<int32_t>(m.tets.size() - 2));
+  EXPECT_NE(std::string(nb.status().message())
+                .find(absl::StrFormat("face (%d %d %d) is shared by 3 tets", want[0] + 1,
+                                      want[1] + 1, want[2] + 1)),
+            std::string::npos)
+      << nb.status();
+}
+
+TEST(Adjacency, RejectsAVertexIndexOutOfRange) {
+  SegmentedMesh m = testing::RegularTet();
+  m.tets[0][3] = 4;
+  auto nb = BuildTetNeighbors(m);
+  ASSERT_FALSE(nb.ok());
+  EXPECT_NE(std::string(nb.status().message()).find("tet 1 has a vertex index out of range 1..4"),
+            std::string::npos)
+      << nb.status();
+}
+
+TEST(Validate, KeepsTheNeighboursOfTheOrientedTets) {
+  SegmentedMesh m = ShuffledGrid(3, 2);
+  for (size_t t = 0; t < m.tets.size(); t += 2) std::swap(m.tets[t][0], m.tets[t][1]);
+  TetNeighbors kept;
+  ValidateReport r;
+  ASSERT_TRUE(ValidateAndOrient(m, {}, nullptr, &r, &kept).ok());
+  EXPECT_EQ(r.reoriented, (m.tets.size() + 1) / 2);
+  auto fresh = BuildTetNeighbors(m);
+  ASSERT_TRUE(fresh.ok());
+  EXPECT_EQ(kept, *fresh);
+}
+
+TEST(TetQuality, DihedralSummaryAgreesWithTheSixAngles) {
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int i = 0; i < 2000; ++i) {
+    Vec3 p[4];
+    for (auto& x : p) x = Vec3(u(rng), u(rng), u(rng));
+    if (i % 4 == 0) p[3] = 0.5 * (p[0] + p[1]) + 1e-4 * Vec3(u(rng), u(rng), u(rng));  // slivers
+    const auto ang = DihedralAngles(p[0], p[1], p[2], p[3]);
+    const DihedralSummary s = SummarizeDihedrals(p[0], p[1], p[2], p[3]);
+    EXPECT_NEAR(s.min, *std::min_element(ang.begin(), ang.end()), 1e-15);
+    EXPECT_NEAR(s.max, *std::max_element(ang.begin(), ang.end()), 1e-15);
+    for (int e = 0; e < 6; ++e) EXPECT_NEAR(s.cosine[e], std::cos(ang[e]), 1e-14);
+  }
+  // A face of zero area: angle 0 at its edges, as DihedralAngles has it.
+  const Vec3 a(0, 0, 0), b(1, 0, 0), c(2, 0, 0), d(0, 1, 0);
+  const DihedralSummary s = SummarizeDihedrals(a, b, c, d);
+  EXPECT_EQ(s.min, 0.0);
+}
+
+TEST(Stats, HistogramAndExtremesMatchTheSixAnglesOfEveryTet) {
+  SegmentedMesh m = ShuffledGrid(4, 9);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-0.2, 0.2);
+  for (Vec3& p : m.points) p += Vec3(u(rng), u(rng), u(rng));
+  ValidateReport r;
+  ASSERT_TRUE(ValidateAndOrient(m, {}, nullptr, &r).ok());
+  const QualityStats s = ComputeStats(m);
+  std::vector<int64_t> hist(180, 0);
+  double lo = 180, hi = 0;
+  int64_t below10 = 0;
+  for (size_t t = 0; t < m.tets.size(); ++t) {
+    const Tet& v = m.tets[t];
+    const auto ang = DihedralAngles(m.points[v[0]], m.points[v[1]], m.points[v[2]], m.points[v[3]]);
+    double tlo = 180;
+    for (double x : ang) {
+      const double deg = x * 180 / std::numbers::pi;
+      ++hist[std::clamp(static_cast<int>(deg), 0, 179)];
+      tlo = std::min(tlo, deg);
+      hi = std::max(hi, deg);
+    }
+    lo = std::min(lo, tlo);
+    below10 += tlo < 10;
+  }
+  EXPECT_EQ(s.dihedral_histogram, hist);
+  EXPECT_NEAR(s.dihedral_min, lo, 1e-12);
+  EXPECT_NEAR(s.dihedral_max, hi, 1e-12);
+  EXPECT_EQ(s.min_dihedral_below[1], below10);
+  // The interface summary does not depend on the numbering.
+  const QualityStats g = ComputeStats(testing::CubeGrid(4, [](int i, int j, int k) { return 1 + (i + 2 * j + k) % 3; }));
+  EXPECT_EQ(s.patches, g.patches);
+  EXPECT_EQ(s.exterior_patches, g.exterior_patches);
+  EXPECT_EQ(s.interface_triangles, g.interface_triangles);
+  EXPECT_EQ(s.labels, 3);
+  int64_t tets = 0;
+  for (const auto& [l, ls] : s.per_label) tets += ls.tets;
+  EXPECT_EQ(tets, s.tets);
 }
 
 TEST(Stats, CubeGridRecord) {

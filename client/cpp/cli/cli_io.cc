@@ -5,7 +5,7 @@
 namespace tetflow::cli {
 
 absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const ParsedArgs& args,
-                                             ReadReport* report) {
+                                             ReadReport* report, bool keep_neighbors) {
   ReadOptions ro;
   if (args.has("format")) {
     auto f = ParseFormatName(args.get("format"));
@@ -13,6 +13,7 @@ absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const Pars
     ro.format = *f;
   }
   ro.validate.allow_degenerate = args.has("allow-degenerate");
+  ro.keep_neighbors = keep_neighbors && report != nullptr;
   ReadReport local;
   auto m = ReadMesh(path, ro, report ? report : &local);
   if (m.ok()) {

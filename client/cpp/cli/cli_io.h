@@ -10,9 +10,11 @@
 
 namespace tetflow::cli {
 
-// Honours --format FORMAT (input format override) and --allow-degenerate.
+// Honours --format FORMAT (input format override) and --allow-degenerate. With
+// `keep_neighbors`, report->neighbors holds the tet neighbours validation built.
 absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const ParsedArgs& args,
-                                             ReadReport* report = nullptr);
+                                             ReadReport* report = nullptr,
+                                             bool keep_neighbors = false);
 // Honours --out-format FORMAT, --binary, --compress.
 absl::Status WriteMeshForCli(const SegmentedMesh& mesh, const std::string& path,
                              const ParsedArgs& args);

@@ -1,6 +1,7 @@
 // `tetflow stats FILE [--json] [--format F] [--allow-degenerate]`: the statistics record.
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <iostream>
 
 #include "client/cpp/cli/command.h"
@@ -10,6 +11,12 @@
 namespace tetflow::cli {
 namespace {
 
+double ProcessCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
 int RunStats(const std::vector<std::string>& args) {
   ParsedArgs p = ParseArgs(args, {"json", "allow-degenerate", "help", "no-histogram"});
   if (p.has("help") || p.positional.size() != 1) {
@@ -18,15 +25,20 @@ int RunStats(const std::vector<std::string>& args) {
                  "[--allow-degenerate]\n");
     return p.has("help") ? kOk : kUsage;
   }
-  auto mesh = ReadMeshForCli(p.positional[0], p);
+  ReadReport report;
+  auto mesh = ReadMeshForCli(p.positional[0], p, &report, /*keep_neighbors=*/true);
   if (!mesh.ok()) return ReportReadError(mesh.status());
+  // The statistics take the neighbours validation built while reading.
   const auto t0 = std::chrono::steady_clock::now();
-  const QualityStats s = ComputeStats(*mesh);
+  const double c0 = ProcessCpuSeconds();
+  const QualityStats s = ComputeStats(*mesh, &report.neighbors);
+  const double cpu = ProcessCpuSeconds() - c0;
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (p.has("json")) {
     auto j = StatsToJson(s, !p.has("no-histogram"));
     j["file"] = p.positional[0];
     j["stats_seconds"] = secs;
+    j["stats_cpu_seconds"] = cpu;  // all threads: shows the cost when the machine is shared
     std::cout << j.dump(1) << "\n";
   } else {
     std::cout << p.positional[0] << "\n" << StatsToText(s);
