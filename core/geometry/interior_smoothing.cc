@@ -2,48 +2,42 @@
 //  - "paper": descend the energy of eq. (17), E = 1/2 sum (1/Q - 1)^2 with Q of eq. (1) (the
 //    paper prints 3^(3/2) in its inverse quality; the inverse of eq. (1) needs 3^(5/2), used here),
 //    with a step that lowers E and does not lower the worst incident Q;
-//  - "worst": raise the worst incident Q directly (non-smooth max-min, as Freitag &
+//  - "worst": raise the worst incident quality directly (non-smooth max-min, as Freitag &
 //    Ollivier-Gooch and Stellar do): the steepest ascent direction is the minimum-norm point of
 //    the convex hull of the active gradients, followed by a line search that must raise the worst.
+// The quality is a TetMeasure: Liu-Joe Q, a dihedral-angle measure, or their minimum.
 // Surface and curve vertices (move_interface) move in their tangent plane / along their curve and
 // are projected back onto the original patch / curve before the quality is judged.
+//
+// Speed: each tet's measure is cached in a flat array (a vertex reads its worst from it); only an
+// active set of vertices is visited: those with a tet below the target whose star changed since
+// they were last tried (a vertex whose star did not change would fail again: the method is
+// deterministic). The set starts from what changed since the previous call (fairing moves a few
+// interface vertices) and shrinks as vertices converge. A vertex's star is gathered once into
+// thread-local flat arrays (no allocation once warm), and a trial position is rejected as soon as
+// one tet falls below what the move must beat.
 #include <algorithm>
+#include <array>
 #include <cmath>
 
+#include "absl/strings/str_cat.h"
 #include "core/geometry/steps.h"
+#include "core/geometry/tet_measure.h"
 #include "core/mesh/orientation.h"
 #include "core/quality/tet_quality.h"
 
 namespace tetflow {
-
-// Gradient of eq. (1), Q = C V / S^(3/2): grad Q = C (grad V / S^(3/2) - 3/2 V grad S / S^(5/2)),
-// grad V = -N_i / 6 with N_i the outward (unnormalized, 2 x area) normal of the face opposite i,
-// grad S = 2 sum_j (x_i - x_j).
-Vec3 LiuJoeQGradient(const Vec3* p[4], int i) {
-  const auto& f = kTetFaces[i];
-  const Vec3 N = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
-  const Vec3 gV = -N / 6.0;
-  Vec3 gS = Vec3::Zero();
-  for (int j = 0; j < 4; ++j)
-    if (j != i) gS += 2.0 * (*p[i] - *p[j]);
-  const double S = SumSquaredEdges(*p[0], *p[1], *p[2], *p[3]);
-  const double V = SignedVolume(*p[0], *p[1], *p[2], *p[3]);
-  if (!(S > 0)) return Vec3::Zero();
-  const double s15 = S * std::sqrt(S);
-  return kLiuJoeConstant * (gV / s15 - 1.5 * V * gS / (s15 * S));
-}
-
 namespace {
 
-// Minimum-norm point of the convex hull of `g` (Frank-Wolfe with exact line search).
-Vec3 MinNormPoint(const std::vector<Vec3>& g) {
+// Minimum-norm point of the convex hull of g[0..n) (Frank-Wolfe with exact line search).
+Vec3 MinNormPoint(const Vec3* g, int n) {
   Vec3 d = Vec3::Zero();
-  for (const Vec3& x : g) d += x;
-  d /= double(g.size());
+  for (int j = 0; j < n; ++j) d += g[j];
+  d /= double(n);
   for (int it = 0; it < 64; ++it) {
-    size_t k = 0;
+    int k = 0;
     double best = 1e300;
-    for (size_t j = 0; j < g.size(); ++j) {
+    for (int j = 0; j < n; ++j) {
       const double s = g[j].dot(d);
       if (s < best) best = s, k = j;
     }
@@ -58,36 +52,62 @@ Vec3 MinNormPoint(const std::vector<Vec3>& g) {
   return d;
 }
 
-constexpr double kBad = 0.2;  // the paper's first quality bin: [0, 0.2)
-
-struct Local {
-  std::vector<double> q;  // per incident tet
-  double worst = 1;
-  int bad = 0;            // incident tets with Q < kBad
-  double energy = 0;      // eq. (17) restricted to the incident tets
+// The tets around one vertex, gathered into flat arrays (thread-local, reused).
+struct Star {
+  std::vector<int32_t> tet;
+  std::vector<std::array<Vec3, 4>> p;  // corner positions; v's slot is overwritten per trial
+  std::vector<uint8_t> slot;           // local index of v in each tet
+  std::vector<double> q, q_try;        // measure per tet: current, last trial
+  std::vector<Vec3> g;                 // gradient scratch
+  double worst = 1, energy = 0;
+  int bad = 0;
+  int size() const { return int(tet.size()); }
 };
 
-Local Evaluate(const GeomContext& ctx, int32_t v, const Vec3& x, bool* valid) {
-  Local L;
-  L.worst = 1e300;
-  *valid = true;
+// eq. (17) restricted to one tet: 1/2 (1/q - 1)^2, 1/q being the paper's inverse quality.
+inline double TetEnergy(double q) { return q > 0 ? 0.5 * (1.0 / q - 1.0) * (1.0 / q - 1.0) : 1e300; }
+
+void Gather(const GeomContext& ctx, int32_t v, const std::vector<double>& tq, Star& s) {
   const auto& pts = ctx.mesh->points;
-  for (int32_t t : ctx.vt.of(v)) {
-    const Tet& tv = ctx.mesh->tets[t];
-    const Vec3* q[4];
-    for (int k = 0; k < 4; ++k) q[k] = tv[k] == v ? &x : &pts[tv[k]];
-    if (CertainOrientation(*q[0], *q[1], *q[2], *q[3]) <= 0) {
-      *valid = false;
-      return L;
-    }
-    const double Q = LiuJoeQ(*q[0], *q[1], *q[2], *q[3]);
-    L.q.push_back(Q);
-    L.worst = std::min(L.worst, Q);
-    L.bad += Q < kBad;
-    // eq. (17): 1/2 (1/Q - 1)^2, 1/Q being the paper's inverse quality.
-    L.energy += 0.5 * (1.0 / Q - 1.0) * (1.0 / Q - 1.0);
+  const auto tets = ctx.vt.of(v);
+  const int n = int(tets.size());
+  s.tet.assign(tets.begin(), tets.end());
+  s.p.resize(n), s.slot.resize(n), s.q.resize(n), s.q_try.resize(n), s.g.resize(n);
+  s.worst = 1e300, s.energy = 0, s.bad = 0;
+  for (int k = 0; k < n; ++k) {
+    const Tet& tv = ctx.mesh->tets[tets[k]];
+    for (int j = 0; j < 4; ++j) s.p[k][j] = pts[tv[j]];
+    s.slot[k] = uint8_t(LocalIndex(tv, v));
+    s.q[k] = tq[tets[k]];
+    s.worst = std::min(s.worst, s.q[k]);
+    s.bad += s.q[k] < kBadQuality;
+    s.energy += TetEnergy(s.q[k]);
   }
-  return L;
+}
+
+struct Trial {
+  double worst = 1e300, energy = 0;
+  int bad = 0;
+};
+
+// Evaluates the star with v at x into s.q_try. Returns false when a tet would be inverted (or its
+// orientation is uncertain) or its measure falls below `reject_below` (checked tet by tet: most
+// refused trials stop early).
+bool Evaluate(Star& s, const Vec3& x, TetMeasure measure, double reject_below, Trial* t) {
+  *t = Trial{};
+  for (int k = 0; k < s.size(); ++k) {
+    std::array<Vec3, 4> c = s.p[k];
+    c[s.slot[k]] = x;
+    if (CertainOrientation(c[0], c[1], c[2], c[3]) <= 0) return false;
+    const Vec3* q[4] = {&c[0], &c[1], &c[2], &c[3]};
+    const double m = MeasureTet(measure, q);
+    if (m < reject_below) return false;
+    s.q_try[k] = m;
+    t->worst = std::min(t->worst, m);
+    t->bad += m < kBadQuality;
+    t->energy += TetEnergy(m);
+  }
+  return true;
 }
 
 // Projector on the directions v may move in: identity, tangent plane, or curve tangent.
@@ -104,90 +124,107 @@ Eigen::Matrix3d MoveProjector(GeomContext& ctx, int32_t v) {
   return Eigen::Matrix3d::Identity();
 }
 
-// Returns true when the vertex moved.
-bool OptimizeVertex(GeomContext& ctx, int32_t v, const std::string& objective, int64_t* evals) {
+// Tries to improve vertex v; returns true when it moved. `tq` is updated for its tets.
+bool OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMeasure measure,
+                    std::vector<double>& tq, int64_t* evals) {
+  thread_local Star s;
   auto& pts = ctx.mesh->points;
-  bool valid;
-  Local cur = Evaluate(ctx, v, pts[v], &valid);
-  if (!valid || cur.q.empty()) return false;
+  Gather(ctx, v, tq, s);
+  if (s.size() == 0 || !(s.worst < o.target_quality)) return false;
   const bool constrained = ctx.iface.vertex_class[v] != VertexClass::kInterior;
-  // Local length scale: mean length of the edges at v.
+  // Local length scale: mean length of the edges at v (each counted once per tet).
   double L = 0;
-  int ne = 0;
-  for (int32_t t : ctx.vt.of(v))
-    for (int32_t u : ctx.mesh->tets[t])
-      if (u != v) L += (pts[u] - pts[v]).norm(), ++ne;
-  L /= std::max(ne, 1);
+  for (int k = 0; k < s.size(); ++k)
+    for (int j = 0; j < 4; ++j)
+      if (j != s.slot[k]) L += (s.p[k][j] - pts[v]).norm();
+  L /= 3.0 * s.size();
   bool moved = false;
-  const auto tets = ctx.vt.of(v);
-  auto try_line = [&](const Vec3& dir, double r, bool energy_mode) {
-    for (int ls = 0; ls < 8; ++ls, r *= 0.5) {
+  Eigen::Matrix3d vn;
+  if (constrained) vn = VolumeNeutralProjector(ctx, v);
+  auto accept = [&](const Vec3& p) {
+    pts[v] = p;
+    for (int k = 0; k < s.size(); ++k) s.p[k][s.slot[k]] = p;
+    std::swap(s.q, s.q_try);
+    moved = true;
+  };
+  // Line search from r along dir, halving; the first acceptable position is taken.
+  auto try_line = [&](const Vec3& dir, double r, bool energy_mode, int steps) {
+    for (int ls = 0; ls < steps; ++ls, r *= 0.5) {
       Vec3 p = pts[v] + r * dir;
       if (constrained) {
         Vec3 c;
-        if (!ConstrainToClass(ctx, v, p, Constraint::kProjectKeepVolume, &c)) continue;
+        if (!ConstrainToClass(ctx, v, p, Constraint::kProjectKeepVolume, &c, &vn)) continue;
         p = c;
       }
-      bool ok;
+      if (p == pts[v]) return false;
       ++*evals;
-      Local nl = Evaluate(ctx, v, p, &ok);
-      if (!ok) continue;
-      // Energy mode: eq. (17) decreases, worst incident Q not lowered. Max-min mode: the worst
-      // rises and no tet is pushed into the lowest bin (a lexicographic max-min: raising one
-      // sliver must not make several new bad tets).
-      const bool accept = energy_mode ? (nl.energy < cur.energy && nl.worst >= cur.worst)
-                                      : (nl.worst > cur.worst + 1e-9 && nl.bad <= cur.bad && nl.energy <= cur.energy);
-      if (accept) {
-        pts[v] = p;
-        cur = std::move(nl);
+      Trial t;
+      // Energy mode: eq. (17) decreases, worst incident quality not lowered. Max-min mode: the
+      // worst rises (by a relative 1e-4 at least, so that vertices converge) and no tet is
+      // pushed into the lowest bin (a lexicographic max-min: raising one sliver must not make
+      // several new bad tets), and the energy does not rise.
+      const double floor = energy_mode ? s.worst : s.worst + 1e-4 * s.worst + 1e-9;
+      if (!Evaluate(s, p, measure, floor, &t)) continue;
+      const bool ok = energy_mode ? (t.energy < s.energy * (1 - 1e-6) && t.worst >= s.worst)
+                                  : (t.bad <= s.bad && t.energy <= s.energy);
+      if (ok && constrained && !TrianglesStayClose(ctx, v, p)) continue;
+      if (ok) {
+        accept(p);
+        s.worst = t.worst, s.energy = t.energy, s.bad = t.bad;
         return true;
       }
     }
     return false;
   };
-  const bool do_paper = objective == "paper" || objective == "paper+worst";
-  const bool do_worst = objective == "worst" || objective == "paper+worst";
+  const bool do_paper = o.objective == "paper" || o.objective == "paper+worst";
+  const bool do_worst = o.objective == "worst" || o.objective == "paper+worst";
+  auto grad = [&](int k) {
+    const std::array<Vec3, 4>& c = s.p[k];
+    const Vec3* q[4] = {&c[0], &c[1], &c[2], &c[3]};
+    Vec3 g;
+    MeasureTet(measure, q, s.slot[k], &g);
+    return g;
+  };
   if (do_paper) {
     for (int it = 0; it < 3; ++it) {
       const Eigen::Matrix3d P = MoveProjector(ctx, v);
       Vec3 d = Vec3::Zero();
-      for (size_t k = 0; k < tets.size(); ++k) {
-        const Tet& tv = ctx.mesh->tets[tets[k]];
-        const Vec3* q[4];
-        for (int j = 0; j < 4; ++j) q[j] = &pts[tv[j]];
-        const double Q = cur.q[k];
-        // dE/dx = sum (1/Q - 1) d(1/Q)/dx = -sum (1/Q - 1) grad Q / Q^2 (§3.5's d_i).
-        d += -(1.0 / Q - 1.0) / (Q * Q) * LiuJoeQGradient(q, LocalIndex(tv, v));
+      // dE/dx = sum (1/q - 1) d(1/q)/dx = -sum (1/q - 1) grad q / q^2 (§3.5's d_i); descent is -d.
+      for (int k = 0; k < s.size(); ++k) {
+        const double q = s.q[k];
+        d += (1.0 / q - 1.0) / (q * q) * grad(k);
       }
-      d = -(P * d);
+      d = P * d;
       const double dl = d.norm();
       if (!(dl > 0) || !std::isfinite(dl)) break;
-      if (!try_line(d / dl, 0.25 * L, true)) break;
-      moved = true;
+      if (!try_line(d / dl, 0.25 * L, true, 8)) break;
     }
   }
   if (do_worst) {
-    for (int it = 0; it < 5; ++it) {
+    for (int it = 0; it < 5 && s.worst < o.target_quality; ++it) {
       const Eigen::Matrix3d P = MoveProjector(ctx, v);
-      std::vector<Vec3> g;
-      const double tol = cur.worst * 0.05 + 1e-4;  // active set: within 5 % of the worst
-      for (size_t k = 0; k < tets.size(); ++k) {
-        if (cur.q[k] > cur.worst + tol) continue;
-        const Tet& tv = ctx.mesh->tets[tets[k]];
-        const Vec3* q[4];
-        for (int j = 0; j < 4; ++j) q[j] = &pts[tv[j]];
-        g.push_back(P * LiuJoeQGradient(q, LocalIndex(tv, v)));
-      }
-      const Vec3 d = MinNormPoint(g);
+      int na = 0;
+      const double tol = s.worst * 0.05 + 1e-4;  // active set: within 5 % of the worst
+      for (int k = 0; k < s.size(); ++k)
+        if (s.q[k] <= s.worst + tol) s.g[na++] = P * grad(k);
+      const Vec3 d = MinNormPoint(s.g.data(), na);
       const double dl = d.norm();
       if (!(dl > 1e-14) || !std::isfinite(dl)) break;
-      // First step: the linear model's gain, capped at 0.25 L.
-      const double r = std::min(0.25 * L, std::max(1e-3 * L, 0.5 * cur.worst / dl));
-      if (!try_line(d / dl, r, false)) break;
-      moved = true;
+      // First step: where the linear model of the active tets would gain 0.5 worst, within
+      // [1e-3 L, 0.25 L].
+      const double r = std::min(0.25 * L, std::max(1e-3 * L, 0.5 * s.worst / dl));
+      if (!try_line(d / dl, r, false, 8)) break;
     }
   }
+  if (moved)
+    for (int k = 0; k < s.size(); ++k) tq[s.tet[k]] = s.q[k];
   return moved;
+}
+
+TetMeasure MeasureOf(const std::string& name) {
+  if (name == "dihedral") return TetMeasure::kDihedral;
+  if (name == "q+dihedral") return TetMeasure::kQDihedral;
+  return TetMeasure::kQ;
 }
 
 }  // namespace
@@ -196,34 +233,81 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
   StepOutcome out;
   if (ctx.surface_only) return out;
   auto& pts = ctx.mesh->points;
+  const auto& tets = ctx.mesh->tets;
   const std::vector<Vec3> start = pts;
   const size_t n = pts.size();
-  std::vector<char> moved(n, 0);
+  const int64_t nt = int64_t(tets.size());
+  const TetMeasure measure = MeasureOf(options.measure);
+  std::vector<double> tq(nt);
+#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+  for (int64_t t = 0; t < nt; ++t) {
+    const Tet& tv = tets[t];
+    const Vec3* q[4] = {&pts[tv[0]], &pts[tv[1]], &pts[tv[2]], &pts[tv[3]]};
+    tq[t] = MeasureTet(measure, q);
+  }
+  auto worst_of = [&](int32_t v) {
+    double w = 1e300;
+    for (int32_t t : ctx.vt.of(v)) w = std::min(w, tq[t]);
+    return w;
+  };
+  auto eligible = [&](int32_t v) {
+    const VertexClass c = ctx.iface.vertex_class[v];
+    if (c == VertexClass::kFixed) return false;
+    if (c != VertexClass::kInterior && !options.move_interface) return false;
+    return worst_of(v) < options.target_quality;
+  };
+  // What the previous call left settled, if its options were these and the tets are the same.
+  const std::string key = absl::StrCat(options.objective, "/", options.measure, "/", options.target_quality, "/",
+                                       options.move_interface, "/", nt);
+  const bool resume = ctx.interior_key == key && ctx.interior_snapshot.size() == n;
+  std::vector<char> changed(n, 1);
+  if (resume)
+    for (size_t v = 0; v < n; ++v) changed[v] = pts[v] != ctx.interior_snapshot[v];
+  std::vector<char> active(n, 0), moved(n, 0);
+  for (size_t v = 0; v < n; ++v) {
+    bool dirty = !resume || !ctx.interior_settled[v];
+    if (!dirty)
+      for (int32_t t : ctx.vt.of(int32_t(v)))
+        for (int32_t u : tets[t]) dirty |= changed[u] != 0;
+    active[v] = dirty && eligible(int32_t(v));
+  }
   std::vector<int64_t> evals(n, 0);
-  int64_t total_moved = 0, total_evals = 0;
+  int64_t total_moved = 0, total_evals = 0, total_visits = 0;
+  int sweeps = 0;
   for (int it = 0; it < options.iterations; ++it) {
-    auto want = [&](int32_t v) {
-      const VertexClass c = ctx.iface.vertex_class[v];
-      if (c == VertexClass::kFixed) return false;
-      if (c != VertexClass::kInterior && !options.move_interface) return false;
-      if (options.target_quality >= 1) return true;
-      bool valid;
-      return WorstQualityAt(ctx, v, pts[v], &valid) < options.target_quality;
-    };
+    int64_t visits = 0;
+    for (size_t v = 0; v < n; ++v) visits += active[v];
+    if (visits == 0) break;
+    total_visits += visits;
+    ++sweeps;
     std::fill(moved.begin(), moved.end(), 0);
-    if (!ForEachColoured(ctx, want, [&](int32_t v) { moved[v] = OptimizeVertex(ctx, v, options.objective, &evals[v]); })) {
+    if (!ForEachColoured(ctx, [&](int32_t v) { return active[v] != 0; },
+                         [&](int32_t v) { moved[v] = OptimizeVertex(ctx, v, options, measure, tq, &evals[v]); })) {
       out.cancelled = true;
       break;
     }
+    // Next: the vertices whose star changed (a moved vertex and its neighbours), still eligible.
+    std::fill(active.begin(), active.end(), 0);
     int64_t m = 0;
-    for (size_t v = 0; v < n; ++v) m += moved[v];
+    for (size_t v = 0; v < n; ++v) {
+      if (!moved[v]) continue;
+      ++m;
+      for (int32_t t : ctx.vt.of(int32_t(v)))
+        for (int32_t u : tets[t]) active[u] = 1;
+    }
+    for (size_t v = 0; v < n; ++v)
+      if (active[v]) active[v] = eligible(int32_t(v));
     total_moved += m;
-    // Converged enough: fewer than 0.5 % of the vertices still move.
-    if (m * 200 < int64_t(n)) break;
   }
+  ctx.interior_key = key;
+  ctx.interior_snapshot = pts;
+  ctx.interior_settled.assign(n, 1);
+  for (size_t v = 0; v < n; ++v) ctx.interior_settled[v] = !active[v];
   for (size_t v = 0; v < n; ++v) total_evals += evals[v];
   out.counters["vertex_moves"] = total_moved;
+  out.counters["vertex_visits"] = total_visits;
   out.counters["evaluations"] = total_evals;
+  out.counters["sweeps"] = sweeps;
   out.max_displacement = MaxDisplacement(start, pts);
   return out;
 }

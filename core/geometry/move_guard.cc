@@ -59,6 +59,9 @@ absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_
 
 void GeomContext::Refresh() {
   const size_t n = mesh->points.size();
+  interior_key.clear();
+  interior_snapshot.clear();
+  interior_settled.clear();
   if (!surface_only) vt = BuildVertexTets(*mesh);
   vtri_offsets.assign(n + 1, 0);
   for (const Tri& t : iface.triangles)
@@ -134,10 +137,10 @@ double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* va
   return worst == 1e300 ? 1.0 : worst;
 }
 
-namespace {
-
-// Projects d onto the null space of the volume gradients of the labels around v.
-Vec3 VolumeNeutral(const GeomContext& ctx, int32_t v, const Vec3& d) {
+// The projector on the null space of the volume gradients of the labels around v. A tet's volume
+// is affine in one vertex (its gradient -N_i / 6 involves only the face opposite v), so the
+// projector does not depend on where v is: one per vertex and move serves every trial.
+Eigen::Matrix3d VolumeNeutralProjector(const GeomContext& ctx, int32_t v) {
   const auto& pts = ctx.mesh->points;
   // a_l = sum over tets of label l at v of dV/dx_v = -N_i / 6 (N_i: outward normal of the face
   // opposite v, times twice its area).
@@ -155,7 +158,7 @@ Vec3 VolumeNeutral(const GeomContext& ctx, int32_t v, const Vec3& d) {
     int k = 0;
     while (k < nl && labels[k] != l) ++k;
     if (k == nl) {
-      if (nl == 16) return Vec3::Zero();  // pathological: do not move
+      if (nl == 16) return Eigen::Matrix3d::Zero();  // pathological: do not move
       labels[nl] = l, grads[nl] = Vec3::Zero(), ++nl;
     }
     grads[k] += g;
@@ -165,47 +168,52 @@ Vec3 VolumeNeutral(const GeomContext& ctx, int32_t v, const Vec3& d) {
     const double n = grads[k].norm();
     if (n > 1e-9 * scale) M += (grads[k] / n) * (grads[k] / n).transpose();
   }
-  if (M.trace() == 0) return d;
+  Eigen::Matrix3d P = Eigen::Matrix3d::Identity();
+  if (M.trace() == 0) return P;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(M);
   const double lmax = es.eigenvalues()[2];
-  Vec3 r = d;
   for (int k = 0; k < 3; ++k)
     if (es.eigenvalues()[k] > 1e-8 * lmax) {
       const Vec3 e = es.eigenvectors().col(k);
-      r -= e * e.dot(d);
+      P -= e * e.transpose();
     }
-  return r;
+  return P;
 }
 
 // Sliding a surface vertex along a curved patch keeps the vertex on it but can make the
 // triangles around it cut chords through the original surface (poly52's rounded cube edges):
 // the edge midpoints and centroids of its interface triangles must stay within 1.5 x the
-// allowed vertex distance of the original patch too.
+// allowed vertex distance of the original patch too. Each edge midpoint is checked once (an
+// edge is shared by two triangles of the fan), each walk starts where the previous one ended.
 bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p) {
   if (ctx.iface.vertex_class[v] != VertexClass::kSurface) return true;
   const auto& pts = ctx.mesh->points;
   const double limit2 = std::pow(1.5 * ctx.max_distance, 2);
   const int32_t patch = ctx.orig_patch[v];
+  int32_t hint = ctx.hint[v];
+  auto far = [&](const Vec3& y) { return (ctx.original.ClosestOnPatch(patch, y, &hint) - y).squaredNorm() > limit2; };
+  constexpr int kDone = 64;
+  int32_t done[kDone];
+  int ndone = 0;
   for (int32_t t : ctx.tris_of(v)) {
     const Tri& tr = ctx.iface.triangles[t];
     Vec3 c = p;
     for (int32_t u : tr) {
       if (u == v) continue;
       c += pts[u];
-      const Vec3 mid = 0.5 * (p + pts[u]);
-      int32_t hint = ctx.hint[v];
-      if ((ctx.original.ClosestOnPatch(patch, mid, &hint) - mid).squaredNorm() > limit2) return false;
+      bool seen = false;
+      for (int j = 0; j < ndone && !seen; ++j) seen = done[j] == u;
+      if (seen) continue;
+      if (ndone < kDone) done[ndone++] = u;
+      if (far(0.5 * (p + pts[u]))) return false;
     }
-    c /= 3.0;
-    int32_t hint = ctx.hint[v];
-    if ((ctx.original.ClosestOnPatch(patch, c, &hint) - c).squaredNorm() > limit2) return false;
+    if (far(c / 3.0)) return false;
   }
   return true;
 }
 
-}  // namespace
-
-bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, Vec3* out) {
+bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, Vec3* out,
+                      const Eigen::Matrix3d* volume_projector) {
   const VertexClass cls = ctx.iface.vertex_class[v];
   const Vec3& x = ctx.mesh->points[v];
   if (cls == VertexClass::kInterior) return *out = p, true;
@@ -224,14 +232,18 @@ bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, 
   }
   // kProjectKeepVolume
   if (ctx.surface_only) return *out = q, true;
-  if (!TrianglesStayClose(ctx, v, q)) return false;
-  const Vec3 y = x + VolumeNeutral(ctx, v, q - x);
-  int32_t hint = ctx.hint[v];
-  const Vec3 qy = cls == VertexClass::kSurface ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], y, &hint)
-                                               : ctx.original.ClosestOnCurve(ctx.orig_curve[v], y, &hint);
+  const Vec3 y = x + (volume_projector ? *volume_projector : VolumeNeutralProjector(ctx, v)) * (q - x);
   // Volume-neutral moves leave the interface by up to half the allowed distance (curves: a quarter:
-  // a curve bounds two or more patches, and its neighbouring triangles follow it).
-  if ((y - qy).norm() > (cls == VertexClass::kCurve ? 0.25 : 0.5) * ctx.max_distance) return false;
+  // a curve bounds two or more patches, and its neighbouring triangles follow it). q is on the
+  // interface, so |y - q| bounds the distance: the walk for y's own closest point is needed only
+  // when that bound is above the limit.
+  const double limit = (cls == VertexClass::kCurve ? 0.25 : 0.5) * ctx.max_distance;
+  if ((y - q).norm() > limit) {
+    int32_t hint = ctx.hint[v];
+    const Vec3 qy = cls == VertexClass::kSurface ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], y, &hint)
+                                                 : ctx.original.ClosestOnCurve(ctx.orig_curve[v], y, &hint);
+    if ((y - qy).norm() > limit) return false;
+  }
   return *out = y, true;
 }
 
@@ -256,10 +268,13 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
   const double required = a == Acceptance::kFloor     ? std::min(old, ctx.q_floor)
                           : a == Acceptance::kRelaxed ? 0.9 * std::min(old, ctx.q_floor)
                                                       : old;
+  Eigen::Matrix3d vn;
+  if (c == Constraint::kProjectKeepVolume && !ctx.surface_only && ctx.iface.vertex_class[v] != VertexClass::kInterior)
+    vn = VolumeNeutralProjector(ctx, v);
   double s = 1;
   for (int k = 0; k <= max_shrinks; ++k, s *= 0.618) {
     Vec3 p;
-    if (!ConstrainToClass(ctx, v, x + s * d, c, &p)) continue;
+    if (!ConstrainToClass(ctx, v, x + s * d, c, &p, &vn)) continue;
     if (p == x) return 0;
     bool valid;
     int bad = 0;
@@ -268,6 +283,8 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
     // kFloor also refuses to push a tet into the lowest quality bin.
     if (a == Acceptance::kFloor && bad > bad0) continue;
     if (a == Acceptance::kImprove ? q > required : q >= required) {
+      // The triangle test is the dearest: done last, for a position that passed the rest.
+      if (c == Constraint::kProjectKeepVolume && !ctx.surface_only && !TrianglesStayClose(ctx, v, p)) continue;
       ctx.mesh->points[v] = p;
       return (p - x).norm();
     }

@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "absl/status/statusor.h"
 #include "core/geometry/original_interface.h"
 #include "core/interfaces/interface_structure.h"
@@ -56,6 +58,11 @@ struct GeomContext {
   double q_floor = 0.1;
   int threads = 1;
   std::function<bool()> cancelled;  // polled between colours (at least once a second)
+  // What the last InteriorSmoothing call left: its options' key, the positions at its end and
+  // which vertices it left settled (trying them again with the same star would not move them).
+  std::string interior_key;
+  std::vector<Vec3> interior_snapshot;
+  std::vector<char> interior_settled;
 
   // Rebuilds adjacency and colours after the tets changed (topology step) or at start.
   void Refresh();
@@ -79,8 +86,20 @@ inline constexpr double kBadQuality = 0.2;  // the paper's first bin, [0, 0.2)
 double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad = nullptr);
 
 // Constrains `p` to v's class: interior unchanged; surface/curve projected or distance-bounded.
-// Returns false when no acceptable position exists (kProjectKeepVolume too far off).
-bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, Vec3* out);
+// Returns false when no acceptable position exists (kProjectKeepVolume too far off). For
+// kProjectKeepVolume the caller also checks TrianglesStayClose at the result (last: it is dear).
+// `volume_projector`, if given, is VolumeNeutralProjector(ctx, v) (computed once per move).
+bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, Vec3* out,
+                      const Eigen::Matrix3d* volume_projector = nullptr);
+
+// Projector on the displacements of v that keep every label's volume (to first order, which is
+// exact: a tet's volume is affine in one vertex).
+Eigen::Matrix3d VolumeNeutralProjector(const GeomContext& ctx, int32_t v);
+
+// Whether the interface triangles around surface vertex v, with v at p, stay close to v's
+// original patch: their edge midpoints and centroids within 1.5 max_distance of it (sliding
+// along a curved patch must not cut chords through it). True for other classes.
+bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p);
 
 // Remark 1: tries x_v + s * d for s = 1, 0.618, 0.618^2, ... (at most `max_shrinks` times),
 // constrained to the class, and applies the first acceptable one. Returns the accepted

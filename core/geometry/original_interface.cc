@@ -72,12 +72,22 @@ Vec3 OriginalInterface::ClosestOnPatch(int32_t patch, const Vec3& p, int32_t* hi
   const Tri& t0 = triangles_[best];
   Vec3 best_point = ClosestPointOnTriangle(p, points_[t0[0]], points_[t0[1]], points_[t0[2]]);
   double best_d = (best_point - p).squaredNorm();
+  // Triangles already measured in this walk (the rings of neighbouring triangles overlap): a
+  // repeat would give the same distance, so skipping it does not change the result.
+  constexpr int kSeen = 96;
+  int32_t seen[kSeen];
+  int nseen = 0;
+  seen[nseen++] = best;
   for (int round = 0; round < 16; ++round) {
     const int32_t start = best;
     for (int32_t corner : triangles_[start])
       for (int64_t k = vtri_offsets_[corner]; k < vtri_offsets_[corner + 1]; ++k) {
         const int32_t t = vtri_[k];
         if (t == start || triangle_patch_[t] != patch) continue;
+        bool done = false;
+        for (int j = 0; j < nseen && !done; ++j) done = seen[j] == t;
+        if (done) continue;
+        if (nseen < kSeen) seen[nseen++] = t;
         const Tri& tr = triangles_[t];
         const Vec3 q = ClosestPointOnTriangle(p, points_[tr[0]], points_[tr[1]], points_[tr[2]]);
         const double d = (q - p).squaredNorm();

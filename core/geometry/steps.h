@@ -7,6 +7,7 @@
 #include <string>
 
 #include "core/geometry/move_guard.h"
+#include "core/geometry/tet_measure.h"
 
 namespace tetflow {
 
@@ -40,16 +41,16 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
 int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>& target, int rounds);
 
 struct InteriorOptions {
-  int iterations = 4;
+  int iterations = 4;               // sweeps over the active vertices
   std::string objective = "worst";  // "paper" | "worst" | "paper+worst"
+  std::string measure = "q";        // "q" (eq. (1)) | "dihedral" | "q+dihedral" (see TetMeasure)
   bool move_interface = true;       // also slide surface/curve vertices within their class
-  double target_quality = 0.6;      // vertices whose worst incident Q is above it are left alone
+  double target_quality = 0.6;      // vertices whose worst incident measure is above it are left alone
 };
 // §3.5, eq. (17) and its gradient, or the max-min quality objective (Freitag & Ollivier-Gooch).
+// Only vertices whose star changed since they were last tried are visited (the context keeps
+// what the previous call left settled); the result does not depend on ctx.threads.
 StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options);
-
-// Gradient of the Liu-Joe Q (eq. (1)) of tet (p0..p3) with respect to vertex i.
-Vec3 LiuJoeQGradient(const Vec3* p[4], int i);
 
 // Largest |x - x0| over vertices.
 double MaxDisplacement(const std::vector<Vec3>& before, const std::vector<Vec3>& after);

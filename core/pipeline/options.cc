@@ -77,6 +77,7 @@ const std::vector<Entry>& Entries() {
         B("interior_smoothing", &O::interior_smoothing, "move interior vertices to improve their tets, §3.5"),
         I("interior_iterations", &O::interior_iterations, 0, 1000, "sweeps over interior vertices per round"),
         C("interior_objective", &O::interior_objective, {"paper", "worst", "paper+worst"}, "paper: descend eq. (17)'s energy (with the worst incident Q never lowered); worst: raise the worst Q around each vertex (max-min, Freitag & Ollivier-Gooch), the default because it is the worst elements that the targets judge; paper+worst: both, in that order"),
+        C("interior_measure", &O::interior_measure, {"q", "dihedral", "q+dihedral"}, "the tet quality the interior step raises: q, the Liu-Joe Q of eq. (1); dihedral, the smallest of the tet's dihedral angles scored by sin(theta) (obtuse angles warped so that 160 deg scores as 12 deg), 1 for the regular tet; q+dihedral, the smaller of the two"),
         B("interior_move_interface", &O::interior_move_interface, "the quality step also slides surface vertices within their patch and curve vertices along their curve (projected back onto the input interface)"),
         D("interior_target_quality", &O::interior_target_quality, 0, 1, "the quality step works on vertices whose worst incident Q is below this (1 = every vertex)"),
         D("quality_floor", &O::quality_floor, 0, 1, "fairing and regularization moves are refused when they would push a vertex's worst incident Q below min(this, its current worst)"),

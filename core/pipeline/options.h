@@ -41,6 +41,7 @@ struct ImproveOptions {
   bool interior_smoothing = true;        // eq. (17)
   int interior_iterations = 4;
   std::string interior_objective = "paper+worst";  // "paper" (eq. 17 energy) | "worst" (max-min Q) | "paper+worst"
+  std::string interior_measure = "q";    // "q" (eq. 1) | "dihedral" | "q+dihedral": the quality the step raises
   bool interior_move_interface = true;   // the quality step also slides surface/curve vertices
   double interior_target_quality = 0.6;  // vertices whose worst incident Q is above are skipped
   double quality_floor = 0.3;            // fairing/regularization never push a vertex's worst Q below min(this, its current worst)

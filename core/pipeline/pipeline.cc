@@ -151,8 +151,10 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   const std::vector<Vec3> input_points = mesh.points;
 
   auto interface_distance = [&]() {
-    double worst = 0;
-    for (size_t v = 0; v < mesh.points.size(); ++v) {
+    double worst = 0;  // a maximum: the same whatever the thread count
+    const int64_t n = int64_t(mesh.points.size());
+#pragma omp parallel for schedule(static) num_threads(threads) reduction(max : worst)
+    for (int64_t v = 0; v < n; ++v) {
       const VertexClass c = input_class[v];
       if (c != VertexClass::kSurface && c != VertexClass::kCurve) continue;
       int32_t hint = ctx.hint[v];
@@ -221,6 +223,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   InteriorOptions io;
   io.iterations = options.interior_iterations;
   io.objective = options.interior_objective;
+  io.measure = options.interior_measure;
   io.move_interface = options.interior_move_interface;
   io.target_quality = options.interior_target_quality;
 

@@ -80,6 +80,17 @@ int main(int argc, char** argv) {
         for (int32_t v : tv) std::printf("%c%d ", "ISCF"[int(iface->vertex_class[v])], v);
         std::printf(" dihedral %.1f..%.1f\n", dm.min * 180 / M_PI, dm.max * 180 / M_PI);
       }
+      // Tets with Q < 0.2 by how many of their vertices are on interfaces (surface, curve or
+      // fixed), and how many of those have all their interface vertices fixed.
+      int64_t by_iface[5] = {0, 0, 0, 0, 0};
+      for (size_t t = 0; t < mesh->tets.size(); ++t) {
+        if (!(TetQ(*mesh, t) < 0.2)) continue;
+        int k = 0;
+        for (int32_t v : mesh->tets[t]) k += iface->vertex_class[v] != VertexClass::kInterior;
+        ++by_iface[k];
+      }
+      std::printf("   Q<0.2 tets by interface vertices: 0:%ld 1:%ld 2:%ld 3:%ld 4:%ld\n", by_iface[0], by_iface[1],
+                  by_iface[2], by_iface[3], by_iface[4]);
       int64_t cls[4] = {0, 0, 0, 0};
       for (auto c : iface->vertex_class) cls[int(c)]++;
       std::printf("   classes: interior %ld surface %ld curve %ld fixed %ld; patches %zu curves %zu\n", cls[0], cls[1], cls[2], cls[3], iface->patches.size(), iface->curves.size());

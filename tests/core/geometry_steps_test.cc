@@ -169,7 +169,7 @@ TEST(PatchFairing, KeepsTheEnclosedVolumeAndReducesRoughness) {
 }
 
 TEST(InteriorSmoothing, NeverLowersTheMinimumQualityAndRaisesIt) {
-  for (const std::string objective : {"paper", "worst", "paper+worst"}) {
+  for (const std::string objective : {"paper", "worst", "paper+worst", "worst/dihedral", "worst/q+dihedral"}) {
     SegmentedMesh m = CubeGrid(5);
     std::mt19937 rng(3);
     std::uniform_real_distribution<double> u(-0.3, 0.3);
@@ -177,20 +177,71 @@ TEST(InteriorSmoothing, NeverLowersTheMinimumQualityAndRaisesIt) {
       for (int j = 1; j < 5; ++j)
         for (int i = 1; i < 5; ++i) m.points[Id(5, i, j, k)] += Vec3(u(rng), u(rng), u(rng));
     ASSERT_EQ(Inverted(m), 0);
-    const double q0 = MinQ(m);
     GeomContext ctx = Context(m, 0.3);
     InteriorOptions io;
-    io.objective = objective;
+    io.objective = objective.substr(0, objective.find('/'));
+    if (objective.find('/') != std::string::npos) io.measure = objective.substr(objective.find('/') + 1);
     io.iterations = 1;
+    // The measure the objective raises (Q unless a dihedral measure is chosen).
+    const TetMeasure tm = io.measure == "dihedral" ? TetMeasure::kDihedral
+                          : io.measure == "q+dihedral" ? TetMeasure::kQDihedral : TetMeasure::kQ;
+    auto min_measure = [&] {
+      double q = 1;
+      for (const Tet& t : m.tets) {
+        const Vec3* p[4] = {&m.points[t[0]], &m.points[t[1]], &m.points[t[2]], &m.points[t[3]]};
+        q = std::min(q, MeasureTet(tm, p));
+      }
+      return q;
+    };
+    const double q0 = min_measure();
     double prev = q0;
     for (int sweep = 0; sweep < 4; ++sweep) {
       InteriorSmoothing(ctx, io);
-      const double q = MinQ(m);
+      const double q = min_measure();
       EXPECT_GE(q, prev) << objective;
       prev = q;
     }
     EXPECT_GT(prev, q0 + 0.02) << objective;
     EXPECT_EQ(Inverted(m), 0);
+  }
+}
+
+TEST(TetMeasure, RegularScoresOneAndGradientsMatchFiniteDifferences) {
+  const SegmentedMesh r = testing::RegularTet();
+  const Tet& rt = r.tets[0];
+  const Vec3* reg[4] = {&r.points[rt[0]], &r.points[rt[1]], &r.points[rt[2]], &r.points[rt[3]]};
+  for (TetMeasure m : {TetMeasure::kQ, TetMeasure::kDihedral, TetMeasure::kQDihedral})
+    EXPECT_NEAR(MeasureTet(m, reg), 1.0, 1e-12);
+  // A tet with a 12 degree dihedral angle at edge (0, 1) and acute others scores sin(12)/sin(70.53).
+  {
+    const double a = 12 * M_PI / 180;
+    std::vector<Vec3> p = {Vec3(0, 0, 0), Vec3(0, 0, 1), Vec3(1, 0, 0.5), Vec3(std::cos(a), std::sin(a), 0.5)};
+    const Vec3* q[4] = {&p[0], &p[1], &p[2], &p[3]};
+    if (SignedVolume(p[0], p[1], p[2], p[3]) < 0) std::swap(q[2], q[3]);
+    EXPECT_NEAR(DihedralMeasure(q), std::sin(a) / kRegularDihedralSine, 1e-9);
+  }
+  // Gradients with respect to every vertex of a random positive tet, against central differences.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-0.3, 0.3);
+  for (int trial = 0; trial < 20; ++trial) {
+    std::vector<Vec3> p = {r.points[rt[0]], r.points[rt[1]], r.points[rt[2]], r.points[rt[3]]};
+    for (Vec3& x : p) x += Vec3(u(rng), u(rng), u(rng));
+    if (SignedVolume(p[0], p[1], p[2], p[3]) <= 0) continue;
+    for (TetMeasure m : {TetMeasure::kQ, TetMeasure::kDihedral})
+      for (int i = 0; i < 4; ++i) {
+        const Vec3* q[4] = {&p[0], &p[1], &p[2], &p[3]};
+        Vec3 g;
+        MeasureTet(m, q, i, &g);
+        const double eps = 1e-6;
+        for (int d = 0; d < 3; ++d) {
+          std::vector<Vec3> a = p, b = p;
+          a[i][d] += eps, b[i][d] -= eps;
+          const Vec3* qa[4] = {&a[0], &a[1], &a[2], &a[3]};
+          const Vec3* qb[4] = {&b[0], &b[1], &b[2], &b[3]};
+          EXPECT_NEAR(g[d], (MeasureTet(m, qa) - MeasureTet(m, qb)) / (2 * eps), 1e-5)
+              << "measure " << int(m) << " vertex " << i << " axis " << d;
+        }
+      }
   }
 }
 

@@ -1,0 +1,98 @@
+#include "core/geometry/tet_measure.h"
+
+#include <cmath>
+
+#include "core/quality/tet_quality.h"
+
+namespace tetflow {
+
+// Gradient of eq. (1), Q = C V / S^(3/2): grad Q = C (grad V / S^(3/2) - 3/2 V grad S / S^(5/2)),
+// grad V = -N_i / 6 with N_i the outward (unnormalized, 2 x area) normal of the face opposite i,
+// grad S = 2 sum_j (x_i - x_j).
+Vec3 LiuJoeQGradient(const Vec3* p[4], int i) {
+  const auto& f = kTetFaces[i];
+  const Vec3 N = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
+  const Vec3 gV = -N / 6.0;
+  Vec3 gS = Vec3::Zero();
+  for (int j = 0; j < 4; ++j)
+    if (j != i) gS += 2.0 * (*p[i] - *p[j]);
+  const double S = SumSquaredEdges(*p[0], *p[1], *p[2], *p[3]);
+  const double V = SignedVolume(*p[0], *p[1], *p[2], *p[3]);
+  if (!(S > 0)) return Vec3::Zero();
+  const double s15 = S * std::sqrt(S);
+  return kLiuJoeConstant * (gV / s15 - 1.5 * V * gS / (s15 * S));
+}
+
+double DihedralMeasure(const Vec3* p[4], int i, Vec3* grad) {
+  if (grad) *grad = Vec3::Zero();
+  Vec3 N[4];  // N[k]: outward normal (2 x area) of the face opposite k, for a positive tet
+  double N2[4];
+  for (int k = 0; k < 4; ++k) {
+    const auto& f = kTetFaces[k];
+    N[k] = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
+    N2[k] = N[k].squaredNorm();
+    if (!(N2[k] > 0)) return 0;
+  }
+  if (!(SignedVolume(*p[0], *p[1], *p[2], *p[3]) > 0)) return -1;
+  double best = 1e300, best_slope = 0;
+  int best_e = -1;
+  for (int e = 0; e < 6; ++e) {
+    const int a = kTetEdges[e][0], b = kTetEdges[e][1];
+    int c = -1, d = -1;
+    for (int m = 0; m < 4; ++m)
+      if (m != a && m != b) (c < 0 ? c : d) = m;
+    // Edge (a, b) lies on the faces opposite c and d: theta = pi - angle(N_c, N_d).
+    const double theta = std::atan2(N[c].cross(N[d]).norm(), -N[c].dot(N[d]));
+    double s, slope;  // s(theta) and ds/dtheta
+    if (theta <= M_PI / 2) {
+      s = std::sin(theta), slope = std::cos(theta);
+    } else {
+      const double phi = M_PI / 2 + (theta - M_PI / 2) * kObtuseWarp;
+      s = std::sin(phi), slope = kObtuseWarp * std::cos(phi);
+    }
+    if (s < best) best = s, best_slope = slope, best_e = e;
+  }
+  if (grad && i >= 0) {
+    const int a = kTetEdges[best_e][0], b = kTetEdges[best_e][1];
+    int c = -1, d = -1;
+    for (int m = 0; m < 4; ++m)
+      if (m != a && m != b) (c < 0 ? c : d) = m;
+    const Vec3 e = *p[b] - *p[a];
+    const double el = e.norm(), e2 = el * el;
+    // Moving a wing vertex along the outward normal of its face (the face holding the edge and
+    // it, i.e. the face opposite the other wing) opens the angle at rate |e| / (2 area):
+    // grad_c theta = |e| N_d / |N_d|^2, grad_d theta = |e| N_c / |N_c|^2. The edge's end points
+    // take the lever combination that makes the gradients sum to zero (translation) and carry
+    // no torque (rotation): grad_a = -(1 - s_c) grad_c - (1 - s_d) grad_d, grad_b = -s_c grad_c
+    // - s_d grad_d, s_x = (x - a).e / |e|^2.
+    const Vec3 gc = el * N[d] / N2[d], gd = el * N[c] / N2[c];
+    Vec3 g;
+    if (i == c) g = gc;
+    else if (i == d) g = gd;
+    else {
+      const double sc = (*p[c] - *p[a]).dot(e) / e2, sd = (*p[d] - *p[a]).dot(e) / e2;
+      g = i == a ? Vec3(-(1 - sc) * gc - (1 - sd) * gd) : Vec3(-sc * gc - sd * gd);
+    }
+    *grad = best_slope / kRegularDihedralSine * g;
+  }
+  return best / kRegularDihedralSine;
+}
+
+double MeasureTet(TetMeasure m, const Vec3* p[4], int i, Vec3* grad) {
+  if (m == TetMeasure::kDihedral) return DihedralMeasure(p, i, grad);
+  const double q = LiuJoeQ(*p[0], *p[1], *p[2], *p[3]);
+  if (m == TetMeasure::kQ) {
+    if (grad) *grad = LiuJoeQGradient(p, i);
+    return q;
+  }
+  Vec3 gd;
+  const double s = DihedralMeasure(p, i, grad ? &gd : nullptr);
+  if (s < q) {
+    if (grad) *grad = gd;
+    return s;
+  }
+  if (grad) *grad = LiuJoeQGradient(p, i);
+  return q;
+}
+
+}  // namespace tetflow

@@ -1,0 +1,34 @@
+// The quality measures the interior step maximizes, each with its gradient with respect to one
+// vertex of the tet: the Liu-Joe Q of eq. (1), and a dihedral-angle measure aimed at what the
+// targets judge (min dihedral >= 12 deg and max <= 160 deg), and their minimum.
+#pragma once
+
+#include "core/mesh/segmented_mesh.h"
+
+namespace tetflow {
+
+enum class TetMeasure {
+  kQ,          // Liu-Joe Q, eq. (1)
+  kDihedral,   // S = min over the six dihedral angles of w(theta) sin(theta), see below
+  kQDihedral,  // min(Q, S)
+};
+
+// The dihedral measure of the targets: s(theta) = sin(theta) / sin(70.53 deg) for acute angles
+// and sin(90 + (theta - 90) 78/70 deg) / sin(70.53 deg) for obtuse ones (a continuous warp,
+// flat at 90 deg), so that a 12 deg and a 160 deg angle score the same (0.2205), an angle of
+// 170.8 deg or more scores 0 or less, and the regular tet scores 1. The measure of a tet is the
+// minimum over its six angles.
+inline constexpr double kRegularDihedralSine = 0.9428090415820634;  // sin(acos(1/3)) = 2 sqrt(2)/3
+inline constexpr double kObtuseWarp = 78.0 / 70.0;  // maps 160 deg to 168 = 180 - 12 deg
+
+// Dihedral measure of the tet (p0..p3) and, when `grad` is given, its gradient with respect to
+// vertex i (of the angle attaining the minimum).
+double DihedralMeasure(const Vec3* p[4], int i = -1, Vec3* grad = nullptr);
+
+// Gradient of the Liu-Joe Q (eq. (1)) of tet (p0..p3) with respect to vertex i.
+Vec3 LiuJoeQGradient(const Vec3* p[4], int i);
+
+// The measure of the tet, and (if grad) its gradient with respect to vertex i.
+double MeasureTet(TetMeasure m, const Vec3* p[4], int i = -1, Vec3* grad = nullptr);
+
+}  // namespace tetflow
