@@ -109,6 +109,24 @@ class GmshReader {
       out_->tri_where.push_back(where);
     }
   }
+  // Room for `count` more elements of a kept type.
+  // (Geometric growth, so that many small blocks stay linear.)
+  template <typename V>
+  static void Grow(V& v, size_t count) {
+    if (v.capacity() < v.size() + count) v.reserve(std::max(v.size() + count, 2 * v.capacity()));
+  }
+  void Reserve(int type, size_t count) {
+    SegmentedMesh& m = out_->mesh;
+    if (type == kTypeTet) {
+      Grow(m.tets, count);
+      Grow(m.labels, count);
+      Grow(out_->tet_where, count);
+    } else {
+      Grow(m.triangles, count);
+      Grow(m.triangle_labels, count);
+      Grow(out_->tri_where, count);
+    }
+  }
   // Text error at a line, or binary error at a byte offset.
   absl::Status UnknownNode(int64_t tag, uint64_t where, bool byte) {
     const std::string what = absl::StrCat("element refers to node ", tag, " which is not in $Nodes");
@@ -526,25 +544,33 @@ absl::Status GmshReader::ReadElements() {
       const size_t rec = 4 * (1 + ntags + k);
       TF_RETURN_IF_ERROR(br.CheckCount(count, rec, "element block"));
       const bool keep = type == kTypeTet || type == kTypeTriangle;
-      for (int32_t i = 0; i < count; ++i) {
-        const size_t at = br.file_offset();
-        int32_t id, phys = 0, elem = 0, t;
-        br.Get(&id);
-        for (int32_t j = 0; j < ntags; ++j) {
-          br.Get(&t);
-          if (j == 0) phys = t;
-          if (j == 1) elem = t;
-        }
-        for (int j = 0; j < k; ++j) {
-          br.Get(&t);
-          if (keep) {
+      if (!keep) {
+        br.Skip(count * rec);
+        skipped_types_[type] += count;
+      } else {
+        // The whole block at once: records of id, ntags tags, k nodes (int32 each).
+        Reserve(type, count);
+        const char* base = br.cursor();
+        const size_t base_at = br.file_offset();
+        auto word = [&](const char* p) {
+          int32_t v;
+          std::memcpy(&v, p, 4);
+          return swap_ ? ByteSwap(v) : v;
+        };
+        for (int32_t i = 0; i < count; ++i) {
+          const char* r = base + i * rec;
+          const size_t at = base_at + i * rec;
+          const int32_t phys = ntags > 0 ? word(r + 4) : 0, elem = ntags > 1 ? word(r + 8) : 0;
+          const char* nodes = r + 4 * (1 + ntags);
+          for (int j = 0; j < k; ++j) {
+            const int32_t t = word(nodes + 4 * j);
             idx[j] = nodes_.Find(t);
             if (idx[j] < 0) return UnknownNode(t, at, true);
           }
+          Keep(type, idx, phys != 0 ? phys : elem, at);
         }
-        if (keep) Keep(type, idx, phys != 0 ? phys : elem, at);
+        br.Skip(count * rec);
       }
-      if (!keep) skipped_types_[type] += count;
       done += count;
     }
     ResumeText(br);
@@ -620,6 +646,7 @@ absl::Status GmshReader::ReadElements() {
       br.Skip(k * 8 * (1 + nn));
       skipped_types_[type] += k;
     } else {
+      Reserve(type, k);
       for (uint64_t i = 0; i < k; ++i) {
         const size_t at = br.file_offset();
         uint64_t id, t;

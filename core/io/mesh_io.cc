@@ -16,90 +16,19 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "core/io/file_bytes.h"
 #include "core/io/formats.h"
 
 namespace tetflow {
 namespace {
 
+using io::FileBytes;
+using io::FileError;
 using io::ParsedMesh;
-
-absl::Status FileError(const std::string& path, absl::string_view what, int err) {
-  const std::string msg = absl::StrCat(path, ": ", what, ": ", std::strerror(err));
-  if (err == ENOENT || err == ENOTDIR) return absl::NotFoundError(msg);
-  if (err == EACCES || err == EPERM || err == EROFS) return absl::PermissionDeniedError(msg);
-  return absl::UnavailableError(msg);
-}
 
 bool HasGzipMagic(absl::string_view b) {
   return b.size() >= 2 && static_cast<unsigned char>(b[0]) == 0x1f &&
          static_cast<unsigned char>(b[1]) == 0x8b;
-}
-
-// Reads a whole file; gzip-compressed content (by its magic bytes) is inflated with zlib's gz*
-// API.
-absl::Status ReadWholeFile(const std::string& path, std::string* out) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) return FileError(path, "cannot open", errno);
-  struct stat st;
-  if (::fstat(fd, &st) != 0) {
-    const int e = errno;
-    ::close(fd);
-    return FileError(path, "cannot stat", e);
-  }
-  if (S_ISDIR(st.st_mode)) {
-    ::close(fd);
-    return absl::InvalidArgumentError(absl::StrCat(path, ": is a directory, not a mesh file"));
-  }
-  unsigned char magic[2] = {0, 0};
-  const ssize_t nm = ::pread(fd, magic, 2, 0);
-  if (nm == 2 && magic[0] == 0x1f && magic[1] == 0x8b) {
-    gzFile gz = gzdopen(fd, "rb");
-    if (gz == nullptr) {
-      ::close(fd);
-      return FileError(path, "cannot open as gzip", errno);
-    }
-    gzbuffer(gz, 1 << 18);
-    out->clear();
-    size_t used = 0;
-    for (;;) {
-      if (out->size() - used < (1u << 20)) out->resize(std::max<size_t>(out->size() * 2, 1u << 22));
-      const size_t want = std::min<size_t>(out->size() - used, 1u << 30);
-      const int n = gzread(gz, out->data() + used, static_cast<unsigned>(want));
-      if (n < 0) {
-        int errnum = 0;
-        const std::string msg = gzerror(gz, &errnum);
-        gzclose(gz);
-        return absl::InvalidArgumentError(
-            absl::StrCat(path, ":byte ", used, " (uncompressed): gzip data is corrupt: ", msg));
-      }
-      if (n == 0) break;
-      used += static_cast<size_t>(n);
-    }
-    int errnum = 0;
-    const std::string msg = gzerror(gz, &errnum);
-    gzclose(gz);
-    if (errnum != Z_OK)
-      return absl::InvalidArgumentError(absl::StrCat(
-          path, ":byte ", used, " (uncompressed): gzip data is corrupt or truncated: ", msg));
-    out->resize(used);
-    return absl::OkStatus();
-  }
-  out->resize(static_cast<size_t>(st.st_size));
-  size_t got = 0;
-  while (got < out->size()) {
-    const ssize_t n = ::read(fd, out->data() + got, out->size() - got);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const int e = errno;
-      ::close(fd);
-      return FileError(path, "read error", e);
-    }
-    if (n == 0) break;
-    got += static_cast<size_t>(n);
-  }
-  out->resize(got);
-  ::close(fd);
-  return absl::OkStatus();
 }
 
 // Inflates gzip bytes held in memory.
@@ -262,15 +191,15 @@ std::string TetgenStem(absl::string_view path) {
 
 // Reads STEM+ext or STEM+ext+".gz", whichever exists (the first). "" path when neither.
 absl::Status ReadTetgenPart(const std::string& stem, const char* ext, bool required,
-                            std::string* used_path, std::string* out) {
+                            std::string* used_path, FileBytes* out) {
   for (const std::string& c : {absl::StrCat(stem, ext), absl::StrCat(stem, ext, ".gz")}) {
     if (::access(c.c_str(), F_OK) == 0) {
       *used_path = c;
-      return ReadWholeFile(c, out);
+      return out->Read(c);
     }
   }
   used_path->clear();
-  out->clear();
+  out->Release();
   if (!required) return absl::OkStatus();
   return absl::NotFoundError(
       absl::StrCat(stem, ext, ": cannot open: No such file or directory (TetGen meshes need "
@@ -280,15 +209,22 @@ absl::Status ReadTetgenPart(const std::string& stem, const char* ext, bool requi
 absl::StatusOr<SegmentedMesh> ReadTetgen(const std::string& path, const ReadOptions& options,
                                          ReadReport* report) {
   const std::string stem = TetgenStem(path);
-  std::string node_path, ele_path, face_path, node, ele, face;
+  std::string node_path, ele_path, face_path;
+  FileBytes node, ele, face;
   if (auto s = ReadTetgenPart(stem, ".node", true, &node_path, &node); !s.ok()) return s;
   if (auto s = ReadTetgenPart(stem, ".ele", true, &ele_path, &ele); !s.ok()) return s;
   if (auto s = ReadTetgenPart(stem, ".face", false, &face_path, &face); !s.ok()) return s;
   ParsedMesh p;
   p.format = MeshFormat::kTetgen;
-  if (auto s = io::ParseTetgen(node, node_path, ele, ele_path, face, face_path, &p); !s.ok())
+  if (auto s = io::ParseTetgen(node.view(), node_path, ele.view(), ele_path, face.view(),
+                               face_path, &p);
+      !s.ok())
     return s;
-  return Finish(p, ele_path, node.size() + ele.size() + face.size(), options, report);
+  const size_t bytes = node.size() + ele.size() + face.size();
+  node.Release();
+  ele.Release();
+  face.Release();
+  return Finish(p, ele_path, bytes, options, report);
 }
 
 // Writes `parts` (name suffix -> bytes) atomically: each goes to a temporary in the target's
@@ -432,14 +368,14 @@ absl::StatusOr<SegmentedMesh> ReadMesh(const std::string& path, const ReadOption
   MeshFormat f = options.format;
   if (f == MeshFormat::kAuto) f = FormatFromPath(path);
   if (f == MeshFormat::kTetgen) return ReadTetgen(path, options, report);
-  std::string bytes;
-  if (auto s = ReadWholeFile(path, &bytes); !s.ok()) return s;
-  auto rf = ResolveFormat(f, path, bytes);
+  FileBytes bytes;
+  if (auto s = bytes.Read(path); !s.ok()) return s;
+  auto rf = ResolveFormat(f, path, bytes.view());
   if (!rf.ok()) return rf.status();
   ParsedMesh p;
-  if (auto s = ParseBytes(*rf, bytes, path, &p); !s.ok()) return s;
+  if (auto s = ParseBytes(*rf, bytes.view(), path, &p); !s.ok()) return s;
   const size_t n = bytes.size();
-  std::string().swap(bytes);
+  bytes.Release();
   return Finish(p, path, n, options, report);
 }
 

@@ -4,6 +4,7 @@
 // starts a comment that runs to the end of the line.
 #pragma once
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdint>
@@ -139,7 +140,7 @@ class TextScanner {
   const char* end() const { return end_; }
   // Moves to an absolute position, counting the newlines passed over.
   void SeekForward(const char* q) {
-    for (const char* s = p_; s < q; ++s) line_ += (*s == '\n');
+    line_ += static_cast<size_t>(std::count(p_, q, '\n'));
     p_ = q;
   }
   const std::string& path() const { return path_; }

@@ -3,10 +3,12 @@
 // (SCALARS or FIELD) of which the label array is picked by name. Written as version 4.2 with a
 // SCALARS "label" int array, which ParaView reads.
 #include <cmath>
+#include <cstring>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "core/io/array_decode.h"
 #include "core/io/binary_reader.h"
 #include "core/io/formats.h"
 #include "core/io/status_macros.h"
@@ -50,6 +52,8 @@ class VtkReader {
   template <typename T>
   absl::Status Values(uint64_t count, absl::string_view type, std::vector<T>* v,
                       std::vector<uint64_t>* where = nullptr);
+  absl::Status ClassicCells(int64_t ncells, int64_t size, size_t kw_line,
+                            std::vector<uint64_t>* where);
   absl::Status Attribute(absl::string_view kw, size_t kw_line);
   absl::Status SkipValues(uint64_t count, absl::string_view type) {
     std::vector<double> tmp;
@@ -67,6 +71,18 @@ class VtkReader {
   std::vector<std::string> names_;
   std::vector<std::vector<double>> arrays_;
 };
+
+// The array type of a legacy type name (TypeSize(t) != 0).
+ValueType TypeOf(absl::string_view t) {
+  const size_t size = TypeSize(t);
+  const bool uns = IsUnsigned(t), flt = IsFloatType(t);
+  switch (size) {
+    case 1: return uns ? ValueType::kUInt8 : ValueType::kInt8;
+    case 2: return uns ? ValueType::kUInt16 : ValueType::kInt16;
+    case 4: return flt ? ValueType::kFloat32 : uns ? ValueType::kUInt32 : ValueType::kInt32;
+    default: return flt ? ValueType::kFloat64 : ValueType::kInt64;  // unsigned 64 as the signed
+  }
+}
 
 template <typename T>
 absl::Status VtkReader::Values(uint64_t count, absl::string_view type, std::vector<T>* v,
@@ -94,39 +110,76 @@ absl::Status VtkReader::Values(uint64_t count, absl::string_view type, std::vect
   }
   sc_.SkipLine();
   BinaryReader br(data_.substr(sc_.offset()), path_, sc_.offset());
-  br.set_swap(std::endian::native == std::endian::little);  // legacy binary is big-endian
   TF_RETURN_IF_ERROR(br.CheckCount(count, size, "value"));
   v->resize(count);
-  if (where) where->resize(count);
-  const bool uns = IsUnsigned(type);
-  for (uint64_t i = 0; i < count; ++i) {
-    if (where) (*where)[i] = br.file_offset();
-    double d = 0;
-    int64_t x = 0;
-    switch (size) {
-      case 1: {
-        if (uns) { uint8_t a = 0; br.Get(&a); x = a; } else { int8_t a = 0; br.Get(&a); x = a; }
-        break;
-      }
-      case 2: {
-        if (uns) { uint16_t a = 0; br.Get(&a); x = a; } else { int16_t a = 0; br.Get(&a); x = a; }
-        break;
-      }
-      case 4: {
-        if (is_float) { float a = 0; br.Get(&a); d = a; }
-        else if (uns) { uint32_t a = 0; br.Get(&a); x = a; } else { int32_t a = 0; br.Get(&a); x = a; }
-        break;
-      }
-      default: {
-        if (is_float) { br.Get(&d); }
-        else { int64_t a = 0; br.Get(&a); x = a; }
-      }
-    }
-    if (is_float && !std::isfinite(d))
-      return br.ErrorAt(br.file_offset() - size, "non-finite value");
-    (*v)[i] = is_float ? static_cast<T>(d) : static_cast<T>(x);
+  if (where) {
+    where->resize(count);
+    for (uint64_t i = 0; i < count; ++i) (*where)[i] = br.file_offset() + i * size;
   }
-  sc_.SeekForward(data_.data() + br.file_offset());
+  // Legacy binary is big-endian.
+  const int64_t bad = ConvertValues(br.cursor(), count, TypeOf(type),
+                                    std::endian::native == std::endian::little, v->data());
+  if (bad >= 0) return br.ErrorAt(br.file_offset() + bad * size, "non-finite value");
+  sc_.SeekForward(br.cursor() + count * size);
+  return absl::OkStatus();
+}
+
+// CELLS in the classic layout: `nvalues` integers, each cell its point count then its points.
+// Read cell by cell into connectivity and end offsets, with each cell's line (ASCII) or byte
+// offset (binary) in `where`.
+absl::Status VtkReader::ClassicCells(int64_t ncells, int64_t size, size_t kw_line,
+                                     std::vector<uint64_t>* where) {
+  const uint64_t nvalues = static_cast<uint64_t>(std::max<int64_t>(size, 0));
+  const char* raw = nullptr;
+  uint64_t raw_offset = 0;
+  if (!binary_) {
+    TF_RETURN_IF_ERROR(sc_.CheckCount(static_cast<int64_t>(nvalues), 2, "value"));
+  } else {
+    sc_.SkipLine();
+    BinaryReader br(data_.substr(sc_.offset()), path_, sc_.offset());
+    TF_RETURN_IF_ERROR(br.CheckCount(nvalues, 4, "value"));
+    raw = br.cursor();
+    raw_offset = br.file_offset();
+  }
+  auto binary_value = [&](uint64_t i) {
+    int32_t x;
+    std::memcpy(&x, raw + 4 * i, 4);
+    return static_cast<int64_t>(std::endian::native == std::endian::little ? ByteSwap(x) : x);
+  };
+  auto next = [&](uint64_t i, int64_t* x) -> absl::Status {
+    if (binary_) {
+      *x = binary_value(i);
+      return absl::OkStatus();
+    }
+    return sc_.Int(x, "an integer value");
+  };
+  std::vector<int64_t>& conn = cells_.connectivity;
+  conn.reserve(nvalues - std::min<uint64_t>(nvalues, static_cast<uint64_t>(ncells)));
+  cells_.offsets.reserve(ncells);
+  where->reserve(ncells);
+  uint64_t p = 0;
+  for (int64_t i = 0; i < ncells; ++i) {
+    if (p >= nvalues)
+      return sc_.ErrorAt(kw_line, absl::StrCat("CELLS size ", size, " is too small for ", ncells, " cells"));
+    int64_t k;
+    TF_RETURN_IF_ERROR(next(p, &k));
+    const uint64_t at = binary_ ? raw_offset + 4 * p : sc_.line();
+    if (k < 0 || static_cast<uint64_t>(k) > nvalues - p - 1)
+      return sc_.ErrorAt(binary_ ? kw_line : at,
+                         absl::StrCat("cell ", i, " has a point count of ", k, " but the CELLS size ", size,
+                                      " leaves room for ", nvalues - p - 1));
+    where->push_back(at);
+    for (int64_t j = 0; j < k; ++j) {
+      int64_t x;
+      TF_RETURN_IF_ERROR(next(p + 1 + j, &x));
+      conn.push_back(x);
+    }
+    cells_.offsets.push_back(static_cast<int64_t>(conn.size()));
+    p += 1 + k;
+  }
+  if (p != nvalues)
+    return sc_.ErrorAt(kw_line, absl::StrCat("CELLS size ", size, " does not match its ", ncells, " cells"));
+  if (binary_) sc_.SeekForward(raw + 4 * nvalues);
   return absl::OkStatus();
 }
 
@@ -276,28 +329,7 @@ absl::Status VtkReader::Run() {
         }
       } else {
         TF_RETURN_IF_ERROR(sc_.CheckCount(a, binary_ ? 4 : 2, "CELLS"));
-        std::vector<int64_t> raw;
-        std::vector<uint64_t> raw_where;
-        TF_RETURN_IF_ERROR(Values(static_cast<uint64_t>(std::max<int64_t>(b, 0)), "int", &raw, &raw_where));
-        cells_.connectivity.reserve(raw.size());
-        cells_.offsets.reserve(a);
-        cell_where.reserve(a);
-        size_t p = 0;
-        for (int64_t i = 0; i < a; ++i) {
-          if (p >= raw.size())
-            return sc_.ErrorAt(kw_line, absl::StrCat("CELLS size ", b, " is too small for ", a, " cells"));
-          const int64_t k = raw[p];
-          if (k < 0 || static_cast<uint64_t>(k) > raw.size() - p - 1)
-            return sc_.ErrorAt(binary_ ? kw_line : raw_where[p],
-                               absl::StrCat("cell ", i, " has a point count of ", k, " but the CELLS size ", b,
-                                            " leaves room for ", raw.size() - p - 1));
-          cell_where.push_back(raw_where[p]);
-          for (int64_t j = 0; j < k; ++j) cells_.connectivity.push_back(raw[p + 1 + j]);
-          cells_.offsets.push_back(static_cast<int64_t>(cells_.connectivity.size()));
-          p += 1 + k;
-        }
-        if (p != raw.size())
-          return sc_.ErrorAt(kw_line, absl::StrCat("CELLS size ", b, " does not match its ", a, " cells"));
+        TF_RETURN_IF_ERROR(ClassicCells(a, b, kw_line, &cell_where));
       }
     } else if (kw == "CELL_TYPES") {
       int64_t n;

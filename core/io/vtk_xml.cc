@@ -15,6 +15,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "core/io/array_decode.h"
 #include "core/io/binary_reader.h"
 #include "core/io/formats.h"
 #include "core/io/status_macros.h"
@@ -37,10 +38,13 @@ class VtuReader {
   absl::Status Run();
 
  private:
+  // Line of a byte position, counted on from the last position asked (positions mostly grow).
   size_t LineOf(size_t pos) const {
-    size_t l = 1;
-    for (size_t i = 0; i < pos && i < data_.size(); ++i) l += data_[i] == '\n';
-    return l;
+    pos = std::min(pos, data_.size());
+    if (pos < line_pos_) line_pos_ = 0, line_at_ = 1;
+    line_at_ += std::count(data_.data() + line_pos_, data_.data() + pos, '\n');
+    line_pos_ = pos;
+    return line_at_;
   }
   absl::Status ErrorAt(size_t pos, absl::string_view what) const {
     return absl::InvalidArgumentError(absl::StrCat(path_, ":", LineOf(pos), ": ", what));
@@ -52,6 +56,9 @@ class VtuReader {
   absl::Status Decode(const Tag& tag, size_t content_end, std::vector<T>* out,
                       std::vector<uint64_t>* where = nullptr);
   absl::Status Inflate(absl::string_view b64, size_t pos, std::string* raw);
+  // Inflates `nb` zlib blocks of `comp` whose sizes are in header `h` (after 3 words).
+  absl::Status InflateBlocks(absl::string_view comp, const std::string& h, uint64_t nb,
+                             uint64_t bs, uint64_t last, size_t pos, std::string* raw);
   template <typename T>
   absl::Status FromRaw(const std::string& raw, absl::string_view type, size_t pos,
                        std::vector<T>* out);
@@ -65,6 +72,7 @@ class VtuReader {
   size_t appended_start_ = 0;  // first byte after '_' in <AppendedData>
   bool appended_base64_ = false, have_appended_ = false;
   std::vector<uint64_t> appended_offsets_;  // sorted offsets of every appended array
+  mutable size_t line_pos_ = 0, line_at_ = 1;  // LineOf's memo
 };
 
 absl::Status VtuReader::FindTag(absl::string_view name, size_t from, size_t limit, Tag* tag,
@@ -124,6 +132,20 @@ size_t TypeSize(absl::string_view t) {
   return 0;
 }
 
+// The type of a DataArray (TypeSize(t) != 0).
+ValueType TypeOf(absl::string_view t) {
+  if (t == "Int8") return ValueType::kInt8;
+  if (t == "UInt8") return ValueType::kUInt8;
+  if (t == "Int16") return ValueType::kInt16;
+  if (t == "UInt16") return ValueType::kUInt16;
+  if (t == "Int32") return ValueType::kInt32;
+  if (t == "UInt32") return ValueType::kUInt32;
+  if (t == "Int64") return ValueType::kInt64;
+  if (t == "UInt64") return ValueType::kUInt64;
+  if (t == "Float32") return ValueType::kFloat32;
+  return ValueType::kFloat64;
+}
+
 template <typename T>
 absl::Status VtuReader::FromRaw(const std::string& raw, absl::string_view type, size_t pos,
                                 std::vector<T>* out) {
@@ -131,27 +153,11 @@ absl::Status VtuReader::FromRaw(const std::string& raw, absl::string_view type, 
   if (raw.size() % size != 0)
     return ErrorAt(pos, absl::StrCat("binary data of ", raw.size(), " bytes is not a whole number of ",
                                      type, " values"));
-  BinaryReader br(raw, path_);
-  br.set_swap(big_endian_ != (std::endian::native == std::endian::big));
+  const bool swap = big_endian_ != (std::endian::native == std::endian::big);
   const size_t n = raw.size() / size;
   out->resize(n);
-  for (size_t i = 0; i < n; ++i) {
-    double d = 0;
-    int64_t x = 0;
-    bool f = false;
-    if (type == "Int8") { int8_t a = 0; br.Get(&a); x = a; }
-    else if (type == "UInt8") { uint8_t a = 0; br.Get(&a); x = a; }
-    else if (type == "Int16") { int16_t a = 0; br.Get(&a); x = a; }
-    else if (type == "UInt16") { uint16_t a = 0; br.Get(&a); x = a; }
-    else if (type == "Int32") { int32_t a = 0; br.Get(&a); x = a; }
-    else if (type == "UInt32") { uint32_t a = 0; br.Get(&a); x = a; }
-    else if (type == "Int64") { int64_t a = 0; br.Get(&a); x = a; }
-    else if (type == "UInt64") { uint64_t a = 0; br.Get(&a); x = static_cast<int64_t>(a); }
-    else if (type == "Float32") { float a = 0; br.Get(&a); d = a; f = true; }
-    else { br.Get(&d); f = true; }
-    if (f && !std::isfinite(d)) return ErrorAt(pos, absl::StrCat("non-finite value (value ", i, ")"));
-    (*out)[i] = f ? static_cast<T>(d) : static_cast<T>(x);
-  }
+  const int64_t bad = ConvertValues(raw.data(), n, TypeOf(type), swap, out->data());
+  if (bad >= 0) return ErrorAt(pos, absl::StrCat("non-finite value (value ", bad, ")"));
   return absl::OkStatus();
 }
 
@@ -167,35 +173,42 @@ uint64_t HeaderWord(const std::string& b, size_t i, size_t size, bool swap) {
   return swap ? ByteSwap(v) : v;
 }
 
-std::string StripSpace(absl::string_view s) {
-  std::string o;
-  o.reserve(s.size());
+// The base64 text without whitespace: a view of `s` trimmed when no whitespace is inside it
+// (as writers put one array on one line), else a copy into `storage`.
+absl::string_view StripSpace(absl::string_view s, std::string* storage) {
+  while (!s.empty() && TextScanner::IsSpace(s.front())) s.remove_prefix(1);
+  while (!s.empty() && TextScanner::IsSpace(s.back())) s.remove_suffix(1);
+  if (std::none_of(s.begin(), s.end(), TextScanner::IsSpace)) return s;
+  storage->clear();
+  storage->reserve(s.size());
   for (char c : s)
-    if (!TextScanner::IsSpace(c)) o += c;
-  return o;
+    if (!TextScanner::IsSpace(c)) *storage += c;
+  return *storage;
 }
 
 absl::Status VtuReader::Inflate(absl::string_view b64_in, size_t pos, std::string* raw) {
   const bool swap = big_endian_ != (std::endian::native == std::endian::big);
-  const std::string b64 = StripSpace(b64_in);
+  std::string stripped;
+  const absl::string_view b64 = StripSpace(b64_in, &stripped);
   const size_t hs = header_size_;
   if (!compressed_) {
-    std::string all;
-    if (absl::Base64Unescape(b64, &all) && all.size() >= hs) {
-      const uint64_t n = HeaderWord(all, 0, hs, swap);
-      if (n <= all.size() - hs) {
-        *raw = all.substr(hs, n);
+    raw->clear();
+    if (DecodeBase64(b64, raw) && raw->size() >= hs) {
+      const uint64_t n = HeaderWord(*raw, 0, hs, swap);
+      if (n <= raw->size() - hs) {
+        raw->erase(0, hs);
+        raw->resize(n);
         return absl::OkStatus();
       }
     }
     // Header and data encoded separately.
     const size_t hchars = (hs + 2) / 3 * 4;
     std::string h;
-    if (b64.size() < hchars || !absl::Base64Unescape(b64.substr(0, hchars), &h) || h.size() < hs)
+    if (b64.size() < hchars || !DecodeBase64(b64.substr(0, hchars), &h) || h.size() < hs)
       return ErrorAt(pos, "bad base64 data (header)");
     const uint64_t n = HeaderWord(h, 0, hs, swap);
-    if (!absl::Base64Unescape(b64.substr(hchars), raw))
-      return ErrorAt(pos, "bad base64 data");
+    raw->clear();
+    if (!DecodeBase64(b64.substr(hchars), raw)) return ErrorAt(pos, "bad base64 data");
     if (n != raw->size())
       return ErrorAt(pos, absl::StrCat("binary header says ", n, " bytes but the data holds ",
                                        raw->size(), " (truncated?)"));
@@ -204,7 +217,7 @@ absl::Status VtuReader::Inflate(absl::string_view b64_in, size_t pos, std::strin
   // Compressed: header [nblocks, blocksize, lastsize, csize...] then the compressed blocks.
   const size_t first_chars = (3 * hs + 2) / 3 * 4;
   std::string h3;
-  if (b64.size() < first_chars || !absl::Base64Unescape(b64.substr(0, first_chars), &h3) ||
+  if (b64.size() < first_chars || !DecodeBase64(b64.substr(0, first_chars), &h3) ||
       h3.size() < 3 * hs)
     return ErrorAt(pos, "bad base64 data (compression header)");
   const uint64_t nb = HeaderWord(h3, 0, hs, swap);
@@ -216,29 +229,45 @@ absl::Status VtuReader::Inflate(absl::string_view b64_in, size_t pos, std::strin
   const size_t hbytes = (3 + nb) * hs;
   const size_t hchars = (hbytes + 2) / 3 * 4;
   std::string h;
-  if (b64.size() < hchars || !absl::Base64Unescape(b64.substr(0, hchars), &h) || h.size() < hbytes)
+  if (b64.size() < hchars || !DecodeBase64(b64.substr(0, hchars), &h) || h.size() < hbytes)
     return ErrorAt(pos, "bad base64 data (compression header)");
   std::string comp;
-  if (!absl::Base64Unescape(b64.substr(hchars), &comp)) return ErrorAt(pos, "bad base64 data");
-  raw->clear();
-  size_t at = 0;
+  if (!DecodeBase64(b64.substr(hchars), &comp)) return ErrorAt(pos, "bad base64 data");
+  return InflateBlocks(comp, h, nb, bs, last, pos, raw);
+}
+
+absl::Status VtuReader::InflateBlocks(absl::string_view comp, const std::string& h, uint64_t nb,
+                                      uint64_t bs, uint64_t last, size_t pos, std::string* raw) {
+  const bool swap = big_endian_ != (std::endian::native == std::endian::big);
+  const size_t hs = header_size_;
+  // Every block's place is checked first; the blocks are then inflated in parallel, each into
+  // its own slice of the output.
+  std::vector<uint64_t> in_at(nb + 1, 0), out_at(nb + 1, 0);
   for (uint64_t i = 0; i < nb; ++i) {
     const uint64_t cs = HeaderWord(h, 3 + i, hs, swap);
     const uint64_t us = (i + 1 == nb && last != 0) ? last : bs;
-    if (cs > comp.size() - at)
+    if (cs > comp.size() - in_at[i])
       return ErrorAt(pos, absl::StrCat("compressed block ", i, " runs past the data (truncated?)"));
     if (us > cs * 1100 + 1024)  // zlib never expands more than about 1032:1
       return ErrorAt(pos, absl::StrCat("compressed block ", i, " of ", cs, " bytes claims ", us,
                                        " uncompressed bytes, more than zlib can produce"));
-    const size_t old = raw->size();
-    raw->resize(old + us);
-    uLongf dest = us;
-    const int rc = uncompress(reinterpret_cast<Bytef*>(raw->data() + old), &dest,
-                              reinterpret_cast<const Bytef*>(comp.data() + at), cs);
-    if (rc != Z_OK || dest != us)
-      return ErrorAt(pos, absl::StrCat("zlib block ", i, " is corrupt (", zError(rc), ")"));
-    at += cs;
+    in_at[i + 1] = in_at[i] + cs;
+    out_at[i + 1] = out_at[i] + us;
   }
+  raw->resize(out_at[nb]);
+  int64_t first_bad = static_cast<int64_t>(nb);
+  std::vector<int> rc(nb, Z_OK);
+#pragma omp parallel for schedule(dynamic, 16) reduction(min : first_bad)
+  for (int64_t i = 0; i < static_cast<int64_t>(nb); ++i) {
+    const uint64_t us = out_at[i + 1] - out_at[i];
+    uLongf dest = us;
+    rc[i] = uncompress(reinterpret_cast<Bytef*>(raw->data() + out_at[i]), &dest,
+                       reinterpret_cast<const Bytef*>(comp.data() + in_at[i]),
+                       in_at[i + 1] - in_at[i]);
+    if (rc[i] != Z_OK || dest != us) first_bad = std::min<int64_t>(first_bad, i);
+  }
+  if (first_bad < static_cast<int64_t>(nb))
+    return ErrorAt(pos, absl::StrCat("zlib block ", first_bad, " is corrupt (", zError(rc[first_bad]), ")"));
   return absl::OkStatus();
 }
 
@@ -258,6 +287,11 @@ absl::Status VtuReader::Decode(const Tag& tag, size_t content_end, std::vector<T
     TextScanner sc(content, path_);
     const size_t base_line = LineOf(tag.end);
     out->clear();
+    // Values are separated by whitespace: at most (size + 1) / 2 of them. Capacity is address
+    // space only until written, and saves the copies of growing.
+    const size_t most = (content.size() + 1) / 2;
+    out->reserve(most);
+    if (where) where->reserve(most);
     const bool is_float = type[0] == 'F';
     while (sc.More()) {
       if (is_float || std::is_floating_point_v<T>) {

@@ -1,7 +1,9 @@
 // Format details on hand-made files: names and extensions, what each reader keeps and what it
 // reports as ignored, label rules (physical vs elementary tag, label array names), index bases.
+#include <algorithm>
 #include <fstream>
 
+#include "absl/strings/escaping.h"
 #include "absl/strings/str_cat.h"
 #include "core/io/mesh_io.h"
 #include "gmock/gmock.h"
@@ -163,6 +165,47 @@ TEST(IoFormats, VtuAsciiWithMeditRef) {
       MeshFormat::kVtu);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->labels, std::vector<int32_t>{17});
+}
+
+// VTK's own inline binary layout: the UInt32 byte-count header and the data base64-encoded
+// separately (so padding sits inside the text), the data broken over lines, big-endian bytes.
+TEST(IoFormats, VtuBinaryHeaderEncodedApartBigEndianAndLineBroken) {
+  auto be = [](auto v) {
+    std::string b(reinterpret_cast<const char*>(&v), sizeof v);
+    std::reverse(b.begin(), b.end());
+    return b;
+  };
+  auto array = [&](const std::string& data) {
+    std::string text = absl::Base64Escape(be(static_cast<uint32_t>(data.size())));
+    const std::string body = absl::Base64Escape(data);
+    for (size_t i = 0; i < body.size(); i += 8) absl::StrAppend(&text, "\n   ", body.substr(i, 8));
+    return text;
+  };
+  std::string pts, conn, off, types, label;
+  const double xyz[12] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+  for (double x : xyz) pts += be(x);
+  for (int32_t v : {0, 1, 2, 3}) conn += be(v);
+  off = be(int32_t{4});
+  types = std::string(1, '\x0a');
+  label = be(int32_t{123456});
+  auto m = FromText(
+      absl::StrCat(
+          "<VTKFile type=\"UnstructuredGrid\" byte_order=\"BigEndian\">\n"
+          "<UnstructuredGrid><Piece NumberOfPoints=\"4\" NumberOfCells=\"1\">\n<Points>"
+          "<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"binary\">",
+          array(pts), "</DataArray></Points>\n<Cells>\n"
+          "<DataArray type=\"Int32\" Name=\"connectivity\" format=\"binary\">", array(conn),
+          "</DataArray>\n<DataArray type=\"Int32\" Name=\"offsets\" format=\"binary\">", array(off),
+          "</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"binary\">", array(types),
+          "</DataArray>\n</Cells>\n<CellData><DataArray type=\"Int32\" Name=\"label\" "
+          "format=\"binary\">", array(label),
+          "</DataArray></CellData></Piece></UnstructuredGrid></VTKFile>\n"),
+      MeshFormat::kVtu);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->points.size(), 4u);
+  EXPECT_EQ(m->points[3], Vec3(0, 0, 1));
+  EXPECT_EQ(m->tets, (std::vector<Tet>{{0, 1, 2, 3}}));
+  EXPECT_EQ(m->labels, std::vector<int32_t>{123456});
 }
 
 TEST(IoFormats, TetgenZeroBased) {

@@ -1,0 +1,44 @@
+// A whole input file in memory: mapped read-only from the page cache when it is a plain
+// regular file (no copy, no zero-filled buffer: on this kind of machine fresh memory costs
+// about as much as parsing it), or inflated into an owned buffer when gzip-compressed.
+#pragma once
+
+#include <cstddef>
+#include <string>
+
+#include "absl/status/status.h"
+#include "absl/strings/string_view.h"
+
+namespace tetflow::io {
+
+class FileBytes {
+ public:
+  FileBytes() = default;
+  FileBytes(const FileBytes&) = delete;
+  FileBytes& operator=(const FileBytes&) = delete;
+  ~FileBytes() { Release(); }
+
+  absl::string_view view() const {
+    return map_ ? absl::string_view(static_cast<const char*>(map_), map_size_)
+                : absl::string_view(owned_);
+  }
+  size_t size() const { return view().size(); }
+  // Unmaps or frees the bytes.
+  void Release();
+
+  // Reads `path`: gzip content (by its magic bytes) is inflated with zlib; other regular files
+  // are mapped (a file shrunk by another process while it is being parsed is the one case this
+  // cannot defend against); anything else is read. Errors name the path.
+  absl::Status Read(const std::string& path);
+
+ private:
+  std::string owned_;
+  void* map_ = nullptr;
+  size_t map_size_ = 0;
+};
+
+// errno of a failed file operation as a status naming the path: NotFound, PermissionDenied or
+// Unavailable.
+absl::Status FileError(const std::string& path, absl::string_view what, int err);
+
+}  // namespace tetflow::io
