@@ -65,7 +65,8 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
   // order, into partitions of 2^shift consecutive vertices (few enough partitions that the
   // scattered writes stream), then each partition, which fits in cache, is counting-sorted by
   // a, each bucket sorted by (b, c) and equal faces paired. Only the tets are read, once per
-  // pass and in order; the result does not depend on the thread count.
+  // pass and in order (a counting pass, then one pass per round of partitions); the result
+  // does not depend on the thread count.
   int shift = 0;
   while ((nv >> shift) >= 512) ++shift;
   const int64_t nparts = (nv >> shift) + 1;
@@ -94,10 +95,36 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
   if (bad_index >= 0)
     return absl::InvalidArgumentError(absl::StrFormat(
         "tet %d has a vertex index out of range 1..%d", bad_index + 1, nv));
-  std::vector<int64_t> part_begin(nparts + 1, 0);
+  // Rounds of consecutive partitions holding at most kRoundFaces faces (or one partition):
+  // one round's records at a time, in one buffer reused by every round, so that the memory
+  // touched stays small (fresh memory is expensive on virtual machines).
+  constexpr int64_t kRoundFaces = int64_t{1} << 21;
+  std::vector<int64_t> part_size(nparts, 0);
+  for (int64_t k = 0; k < nchunks; ++k)
+    for (int64_t p = 0; p < nparts; ++p) part_size[p] += counts[k * nparts + p];
+  std::vector<int64_t> round_first = {0};  // first partition of each round, then nparts
+  int64_t largest_round = 0;
+  for (int64_t p = 0, total = 0; p < nparts; ++p) {
+    if (p > round_first.back() && total + part_size[p] > kRoundFaces) {
+      round_first.push_back(p);
+      total = 0;
+    }
+    total += part_size[p];
+    largest_round = std::max(largest_round, total);
+  }
+  round_first.push_back(nparts);
+  std::vector<FaceRecord> rec(static_cast<size_t>(largest_round));
+  std::vector<int64_t> part_begin(nparts + 1, 0);  // within the round's buffer
+  TetNeighbors nb(nt, {kNoTet, kNoTet, kNoTet, kNoTet});
+  std::vector<BadFace> bad(nparts);
+  int64_t first_duplicate = nt;
+  const int64_t span = int64_t{1} << shift;
+  for (size_t r = 0; r + 1 < round_first.size(); ++r) {
+  const int64_t p0 = round_first[r], p1 = round_first[r + 1];
+  // Write positions: chunk k's faces of partition p follow those of chunks < k.
   {
     int64_t pos = 0;
-    for (int64_t p = 0; p < nparts; ++p) {
+    for (int64_t p = p0; p < p1; ++p) {
       part_begin[p] = pos;
       for (int64_t k = 0; k < nchunks; ++k) {
         const int64_t n = counts[k * nparts + p];
@@ -105,31 +132,35 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
         pos += n;
       }
     }
-    part_begin[nparts] = pos;
+    part_begin[p1] = pos;
   }
-  std::vector<FaceRecord> rec(static_cast<size_t>(4 * nt));
 #pragma omp parallel for schedule(dynamic, 1)
   for (int64_t k = 0; k < nchunks; ++k) {
     int64_t* w = counts.data() + k * nparts;
     const int64_t end = std::min(nt, (k + 1) * kChunkTets);
     for (int64_t t = k * kChunkTets; t < end; ++t) {
+      const Tet& v = mesh.tets[t];
+      // A tet's faces have as smallest vertex its smallest or its second smallest.
+      const int32_t lo01 = std::min(v[0], v[1]), hi01 = std::max(v[0], v[1]);
+      const int32_t lo23 = std::min(v[2], v[3]), hi23 = std::max(v[2], v[3]);
+      const int32_t s0 = std::min(lo01, lo23);
+      const int32_t s1 = std::min(std::max(lo01, lo23), std::min(hi01, hi23));
+      const int64_t q0 = s0 >> shift, q1 = s1 >> shift;
+      if ((q0 < p0 || q0 >= p1) && (q1 < p0 || q1 >= p1)) continue;
       FaceRecord f[4];
-      TetFaces(mesh.tets[t], static_cast<uint32_t>(t), f);
-      for (int i = 0; i < 4; ++i) rec[w[f[i].a >> shift]++] = f[i];
+      TetFaces(v, static_cast<uint32_t>(t), f);
+      for (int i = 0; i < 4; ++i) {
+        const int64_t q = f[i].a >> shift;
+        if (q >= p0 && q < p1) rec[w[q]++] = f[i];
+      }
     }
   }
-  std::vector<int64_t>().swap(counts);
-
-  TetNeighbors nb(nt, {kNoTet, kNoTet, kNoTet, kNoTet});
-  std::vector<BadFace> bad(nparts);
-  int64_t first_duplicate = nt;
-  const int64_t span = int64_t{1} << shift;
 #pragma omp parallel reduction(min : first_duplicate)
   {
     std::vector<FaceRecord> buf;
     std::vector<int64_t> start(span + 1);
 #pragma omp for schedule(dynamic, 1)
-    for (int64_t p = 0; p < nparts; ++p) {
+    for (int64_t p = p0; p < p1; ++p) {
       const FaceRecord* in = rec.data() + part_begin[p];
       const int64_t n = part_begin[p + 1] - part_begin[p];
       if (n == 0) continue;
@@ -182,6 +213,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
       }
     }
   }
+  }  // rounds
   std::vector<FaceRecord>().swap(rec);
   for (const BadFace& b : bad) {
     if (b.a < 0) continue;
