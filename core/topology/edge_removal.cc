@@ -26,7 +26,7 @@ void FillOld(const EdgeRing& ring, Candidate* c) {
 }  // namespace
 
 double BestTriangulation(const std::vector<Vec3>& p, int32_t a, int32_t b, const int32_t* poly,
-                         int n, PolygonTriangulation* out) {
+                         int n, PolygonTriangulation* out, FlipMeasure measure) {
   out->n_tri = 0;
   out->apex_of_closing = -1;
   if (n < 3 || n > kMaxPoly) return kRefused;
@@ -41,9 +41,9 @@ double BestTriangulation(const std::vector<Vec3>& p, int32_t a, int32_t b, const
       for (int k = i + 1; k < j; ++k) {
         const double sub = std::min(best[i][k], best[k][j]);
         if (!(sub > bq)) continue;  // cannot beat the best split so far
-        const double q1 = NewTetQuality(p, Tet{poly[i], poly[k], poly[j], b});
+        const double q1 = NewTetQuality(p, Tet{poly[i], poly[k], poly[j], b}, measure);
         if (!(q1 > bq)) continue;
-        const double q2 = NewTetQuality(p, Tet{poly[i], poly[j], poly[k], a});
+        const double q2 = NewTetQuality(p, Tet{poly[i], poly[j], poly[k], a}, measure);
         const double q = std::min(sub, std::min(q1, q2));
         if (q > bq) {
           bq = q;
@@ -78,7 +78,8 @@ bool EvalEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c)
     return false;
   if (ctx.is_curve_edge(ring.a, ring.b)) return false;
   PolygonTriangulation tr;
-  const double q = BestTriangulation(m.points(), ring.a, ring.b, ring.verts.data(), ring.nt, &tr);
+  const double q = BestTriangulation(m.points(), ring.a, ring.b, ring.verts.data(), ring.nt, &tr,
+                                     m.measure());
   if (q == kRefused) return false;
   c->op = Op::kEdgeRemoval;
   FillOld(ring, c);
@@ -127,8 +128,8 @@ bool EvalInterfaceEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Cand
   const auto& p = m.points();
   PolygonTriangulation t1, t2;
   double q1 = 2.0, q2 = 2.0;
-  if (n1 > 2 && (q1 = BestTriangulation(p, a, b, poly1, n1, &t1)) == kRefused) return false;
-  if (n2 > 2 && (q2 = BestTriangulation(p, a, b, poly2, n2, &t2)) == kRefused) return false;
+  if (n1 > 2 && (q1 = BestTriangulation(p, a, b, poly1, n1, &t1, m.measure())) == kRefused) return false;
+  if (n2 > 2 && (q2 = BestTriangulation(p, a, b, poly2, n2, &t2, m.measure())) == kRefused) return false;
   // Old interface triangles (a, b, c) and (a, b, d), new (a, c, d) and (b, c, d); all seen from
   // label l1 (towards a vertex of a half-1 tet, or away from a half-2 one).
   const bool from2 = n1 == 2;
@@ -137,7 +138,7 @@ bool EvalInterfaceEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Cand
                                 {a, b, d, poly1[n1 - 2]},
                                 {a, cc, d, apex, from2},
                                 {b, cc, d, apex, from2}};
-  if (!TrianglesCoplanar(ctx, tris, 4)) return false;
+  if (!SurfaceChangeAllowed(ctx, tris)) return false;
   c->op = n1 == 2 || n2 == 2 ? Op::kInterfaceSliverRemoval : Op::kInterfaceEdgeRemoval;
   FillOld(ring, c);
   if (n1 > 2) EmitTriangulation(a, b, poly1, t1, l1, c);
@@ -158,14 +159,14 @@ bool EvalBoundaryEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candi
   const int32_t* poly = ring.verts.data();
   const int32_t a = ring.a, b = ring.b;
   PolygonTriangulation tr;
-  const double q = BestTriangulation(m.points(), a, b, poly, n, &tr);
+  const double q = BestTriangulation(m.points(), a, b, poly, n, &tr, m.measure());
   if (q == kRefused) return false;
   const int32_t apex = poly[tr.apex_of_closing];
   const SideTriangle tris[4] = {{a, b, poly[0], poly[1]},
                                 {a, b, poly[n - 1], poly[n - 2]},
                                 {a, poly[0], poly[n - 1], apex},
                                 {b, poly[0], poly[n - 1], apex}};
-  if (!TrianglesCoplanar(ctx, tris, 4)) return false;
+  if (!SurfaceChangeAllowed(ctx, tris)) return false;
   c->op = Op::kBoundaryEdgeRemoval;
   FillOld(ring, c);
   EmitTriangulation(a, b, poly, tr, label, c);

@@ -15,7 +15,7 @@ bool EvalFlip22(const FlipContext& ctx, const EdgeRing& ring, Candidate* c) {
   // Exterior triangles (a, b, v0), (a, b, v2) become (a, v0, v2), (b, v0, v2); v1 is inside
   // the label on all four.
   const SideTriangle tris[4] = {{a, b, v0, v1}, {a, b, v2, v1}, {a, v0, v2, v1}, {b, v0, v2, v1}};
-  if (!TrianglesCoplanar(ctx, tris, 4)) return false;
+  if (!SurfaceChangeAllowed(ctx, tris)) return false;
   c->op = Op::kFlip22;
   c->n_old = 2;
   c->old_tets[0] = ring.tets[0];
@@ -24,8 +24,8 @@ bool EvalFlip22(const FlipContext& ctx, const EdgeRing& ring, Candidate* c) {
   c->new_tets[0] = {v0, v1, v2, b};
   c->new_tets[1] = {v0, v2, v1, a};
   c->new_labels[0] = c->new_labels[1] = label;
-  const double q = std::min(NewTetQuality(m.points(), c->new_tets[0]),
-                            NewTetQuality(m.points(), c->new_tets[1]));
+  const double q = std::min(NewTetQuality(m.points(), c->new_tets[0], m.measure()),
+                            NewTetQuality(m.points(), c->new_tets[1], m.measure()));
   if (q == kRefused) return false;
   if (!CheckVolumeBudget(ctx, c)) return false;
   c->min_q = q;

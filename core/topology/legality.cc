@@ -7,10 +7,10 @@
 
 namespace tetflow::topology {
 
-double NewTetQuality(const std::vector<Vec3>& p, const Tet& t) {
+double NewTetQuality(const std::vector<Vec3>& p, const Tet& t, FlipMeasure measure) {
   const Vec3 &a = p[t[0]], &b = p[t[1]], &c = p[t[2]], &d = p[t[3]];
   if (CertainOrientation(a, b, c, d) <= 0) return kRefused;
-  return LiuJoeQ(a, b, c, d);
+  return TetFlipMeasure(measure, a, b, c, d);
 }
 
 const char* OpName(Op op) {
@@ -72,6 +72,25 @@ double VolumeBudget::budget(int32_t label) const {
 }
 
 bool TrianglesCoplanar(const FlipContext& ctx, const SideTriangle* tris, int n) {
+  return TrianglesWithinAngle(ctx, tris, n, ctx.cos_coplanar);
+}
+
+bool SurfaceChangeAllowed(const FlipContext& ctx, const SideTriangle* tris) {
+  if (TrianglesWithinAngle(ctx, tris, 4, ctx.cos_coplanar)) return true;
+  if (!(ctx.thin_wedge_gap > 0) || !TrianglesWithinAngle(ctx, tris, 4, ctx.cos_thin_wedge))
+    return false;
+  const auto& p = ctx.mesh->points();
+  const Vec3 &a = p[tris[0].p], &b = p[tris[0].q], &c = p[tris[0].r], &d = p[tris[1].r];
+  const double cross = (b - a).cross(d - c).norm();
+  if (!(cross > 0)) return false;
+  const double gap = 6.0 * std::abs(SignedVolume(a, b, c, d)) / cross;
+  const double mean_edge = ((b - a).norm() + (c - a).norm() + (d - a).norm() + (c - b).norm() +
+                            (d - b).norm() + (d - c).norm()) / 6.0;
+  return gap <= ctx.thin_wedge_gap * mean_edge;
+}
+
+bool TrianglesWithinAngle(const FlipContext& ctx, const SideTriangle* tris, int n,
+                          double cos_max) {
   const auto& p = ctx.mesh->points();
   std::array<Vec3, 8> nrm;
   if (n > 8) return false;
@@ -87,7 +106,7 @@ bool TrianglesCoplanar(const FlipContext& ctx, const SideTriangle* tris, int n) 
   }
   for (int i = 0; i < n; ++i)
     for (int j = i + 1; j < n; ++j)
-      if (nrm[i].dot(nrm[j]) < ctx.cos_coplanar) return false;
+      if (nrm[i].dot(nrm[j]) < cos_max) return false;
   return true;
 }
 

@@ -16,9 +16,11 @@ namespace tetflow::topology {
 
 inline constexpr double kRefused = -std::numeric_limits<double>::infinity();
 
-// Liu-Joe Q of a tet the operation would create, or kRefused when its orientation is not
-// certainly positive (CertainOrientation: an uncertain sign counts as inverted).
-double NewTetQuality(const std::vector<Vec3>& p, const Tet& t);
+// The measure (Liu-Joe Q, or min(Q, dihedral score): flip_measure.h) of a tet the operation
+// would create, or kRefused when its orientation is not certainly positive
+// (CertainOrientation: an uncertain sign counts as inverted).
+double NewTetQuality(const std::vector<Vec3>& p, const Tet& t,
+                     FlipMeasure measure = FlipMeasure::kQDihedral);
 
 enum class Op : uint8_t {
   kNone,
@@ -71,8 +73,14 @@ struct FlipContext {
   const MutableMesh* mesh = nullptr;
   const InterfaceStructure* iface = nullptr;
   double cos_coplanar = 1.0;   // cos(coplanar_angle)
+  // A thin wedge may bend more (SurfaceChangeAllowed): cos(thin_wedge_angle), and the largest
+  // gap between the old and the new triangles as a fraction of the wedge's mean edge length
+  // (0: off).
+  double cos_thin_wedge = 1.0;
+  double thin_wedge_gap = 0.0;
   bool edge_removal = true;    // rings of >= 5 (interior) / >= 3 (exterior) tets
   bool interface_flips = true; // operations that replace interface or exterior triangles
+  double surface_threshold = 1.0;  // ... and only for tets whose measure is below this
   const VolumeBudget* budget = nullptr;
 
   bool is_curve_edge(int32_t a, int32_t b) const {
@@ -90,6 +98,18 @@ struct SideTriangle {
 // True when every pair of the triangles' side-oriented normals makes an angle within the
 // coplanar angle (and none is degenerate): the surface keeps its shape up to a thin wedge.
 bool TrianglesCoplanar(const FlipContext& ctx, const SideTriangle* tris, int n);
+bool TrianglesWithinAngle(const FlipContext& ctx, const SideTriangle* tris, int n, double cos_max);
+
+// Whether an operation may replace the interface (or exterior) triangles tris[0] = (a, b, c)
+// and tris[1] = (a, b, d) by tris[2] = (a, c, d) and tris[3] = (b, c, d), i.e. swap the
+// diagonal of the surface quad (a, c, b, d): the surface moves across the wedge tet
+// (a, b, c, d). Allowed when the four are coplanar within the coplanar angle, or when they are
+// within the thin-wedge angle and the wedge is thin: the distance between the lines ab and cd
+// (the largest gap between the old and the new surface, 6|V| / |ab x cd|) is at most
+// thin_wedge_gap x the wedge's mean edge length. The second case is what removes a flat tet
+// lying with two faces on a gently bent interface (a kink of 10-15 degrees at ab), which no
+// coplanar-only rule can touch, while the interface moves by a small fraction of h.
+bool SurfaceChangeAllowed(const FlipContext& ctx, const SideTriangle* tris);
 
 // Per-label volume change of the candidate, checked against the budget. Sets c->n_vol and
 // the deltas; returns false when the budget refuses it.

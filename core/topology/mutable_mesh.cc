@@ -18,13 +18,13 @@ FaceKey SortedFace(const Tet& t, int f) {
   return k;
 }
 
-double Q(const std::vector<Vec3>& p, const Tet& t) {
-  return LiuJoeQ(p[t[0]], p[t[1]], p[t[2]], p[t[3]]);
+double Q(FlipMeasure m, const std::vector<Vec3>& p, const Tet& t) {
+  return TetFlipMeasure(m, p[t[0]], p[t[1]], p[t[2]], p[t[3]]);
 }
 
 }  // namespace
 
-absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh) {
+absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh, FlipMeasure measure) {
   if (mesh.labels.size() != mesh.tets.size())
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: mesh has %d tets but %d labels", mesh.tets.size(), mesh.labels.size()));
@@ -34,12 +34,13 @@ absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh) {
         absl::StrCat("topology: input mesh is not conforming: ", nb.status().message()));
   MutableMesh m;
   m.points_ = &mesh.points;
+  m.measure_ = measure;
   m.tets_ = mesh.tets;
   m.labels_ = mesh.labels;
   m.nbr_ = std::move(*nb);
   m.alive_.assign(mesh.tets.size(), 1);
   m.quality_.resize(mesh.tets.size());
-  for (size_t t = 0; t < mesh.tets.size(); ++t) m.quality_[t] = Q(mesh.points, mesh.tets[t]);
+  for (size_t t = 0; t < mesh.tets.size(); ++t) m.quality_[t] = Q(measure, mesh.points, mesh.tets[t]);
   m.alive_count_ = static_cast<int64_t>(mesh.tets.size());
   return m;
 }
@@ -141,7 +142,7 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
     const int32_t t = slot[s];
     tets_[t] = new_tets[s];
     labels_[t] = new_labels[s];
-    quality_[t] = Q(*points_, new_tets[s]);
+    quality_[t] = Q(measure_, *points_, new_tets[s]);
     alive_[t] = 1;
     for (int f = 0; f < 4; ++f) {
       const int32_t l = link[s][f];

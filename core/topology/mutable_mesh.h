@@ -13,6 +13,7 @@
 #include "absl/status/statusor.h"
 #include "core/mesh/adjacency.h"
 #include "core/mesh/segmented_mesh.h"
+#include "core/topology/flip_measure.h"
 
 namespace tetflow::topology {
 
@@ -25,8 +26,10 @@ inline constexpr int kMaxNew = 2 * kMaxRing;
 
 class MutableMesh {
  public:
-  // Builds the adjacency of `mesh` (one global match, the only one).
-  static absl::StatusOr<MutableMesh> Build(const SegmentedMesh& mesh);
+  // Builds the adjacency of `mesh` (one global match, the only one). quality(t) caches
+  // `measure` of every tet.
+  static absl::StatusOr<MutableMesh> Build(const SegmentedMesh& mesh,
+                                           FlipMeasure measure = FlipMeasure::kQDihedral);
 
   const std::vector<Vec3>& points() const { return *points_; }
   int32_t num_slots() const { return static_cast<int32_t>(tets_.size()); }
@@ -34,7 +37,8 @@ class MutableMesh {
   bool alive(int32_t t) const { return alive_[t] != 0; }
   const Tet& tet(int32_t t) const { return tets_[t]; }
   int32_t label(int32_t t) const { return labels_[t]; }
-  double quality(int32_t t) const { return quality_[t]; }
+  double quality(int32_t t) const { return quality_[t]; }  // the FlipMeasure of tet t
+  FlipMeasure measure() const { return measure_; }
   // Neighbour across face i of t (the face opposite local vertex i), or kNoTet.
   int32_t neighbor(int32_t t, int i) const { return nbr_[t][i]; }
 
@@ -65,6 +69,7 @@ class MutableMesh {
   std::vector<uint8_t> alive_;
   std::vector<int32_t> free_;  // dead slots, reused last-in first-out
   int64_t alive_count_ = 0;
+  FlipMeasure measure_ = FlipMeasure::kQDihedral;
 };
 
 }  // namespace tetflow::topology

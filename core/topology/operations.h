@@ -57,7 +57,8 @@ struct PolygonTriangulation {
   int apex_of_closing = -1;
 };
 double BestTriangulation(const std::vector<Vec3>& p, int32_t a, int32_t b, const int32_t* poly,
-                         int n, PolygonTriangulation* out);
+                         int n, PolygonTriangulation* out,
+                         FlipMeasure measure = FlipMeasure::kQDihedral);
 
 // Appends the tets of triangulation `tr` of `poly` with `label` to c->new_tets.
 void EmitTriangulation(int32_t a, int32_t b, const int32_t* poly, const PolygonTriangulation& tr,

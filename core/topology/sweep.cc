@@ -9,8 +9,12 @@
 
 namespace tetflow::topology {
 
-void BestOperation(const FlipContext& ctx, int32_t t, Candidate* best) {
-  const MutableMesh& m = *ctx.mesh;
+void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best) {
+  const MutableMesh& m = *ctx_in.mesh;
+  // Operations that move an interface spend the per-label volume budget: only for tets below
+  // the surface threshold, so that it goes to the tets the targets judge.
+  FlipContext ctx = ctx_in;
+  if (!(m.quality(t) < ctx.surface_threshold)) ctx.interface_flips = false;
   best->op = Op::kNone;
   best->min_q = kRefused;
   Candidate c;

@@ -22,6 +22,15 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   if (!(options.coplanar_angle_deg >= 0 && options.coplanar_angle_deg <= 30))
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: coplanar_angle_deg %g out of range [0, 30]", options.coplanar_angle_deg));
+  if (!(options.surface_threshold >= 0 && options.surface_threshold <= 1))
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: surface_threshold %g out of range [0, 1]", options.surface_threshold));
+  if (!(options.thin_wedge_angle_deg >= 0 && options.thin_wedge_angle_deg <= 45))
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: thin_wedge_angle_deg %g out of range [0, 45]", options.thin_wedge_angle_deg));
+  if (!(options.thin_wedge_gap >= 0 && options.thin_wedge_gap <= 0.5))
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: thin_wedge_gap %g out of range [0, 0.5]", options.thin_wedge_gap));
   if (!(options.max_volume_change >= 0 && options.max_volume_change <= 0.1))
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: max_volume_change %g out of range [0, 0.1]", options.max_volume_change));
@@ -38,21 +47,26 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
 
   TopologyReport report;
   report.counters["tets_before"] = static_cast<int64_t>(mesh.tets.size());
-  auto built = topology::MutableMesh::Build(mesh);
+  auto built = topology::MutableMesh::Build(
+      mesh, options.dihedral_measure ? topology::FlipMeasure::kQDihedral : topology::FlipMeasure::kQ);
   if (!built.ok()) return built.status();
   topology::MutableMesh& m = *built;
 
   topology::FlipContext ctx;
   ctx.iface = &iface;
   ctx.cos_coplanar = std::cos(options.coplanar_angle_deg * M_PI / 180.0);
+  ctx.cos_thin_wedge = std::cos(options.thin_wedge_angle_deg * M_PI / 180.0);
+  ctx.thin_wedge_gap = options.thin_wedge_gap;
   ctx.edge_removal = options.edge_removal;
   ctx.interface_flips = options.interface_flips;
+  ctx.surface_threshold = options.surface_threshold;
   topology::VolumeBudget budget;
   budget.Init(m, options.max_volume_change);
 
   topology::SweepOptions so;
   so.quality_threshold = options.quality_threshold;
   so.passes = options.passes;
+  so.worst_first = options.worst_first;
   absl::Status s = topology::RunSweeps(m, ctx, budget, so, cancelled, report.counters);
   // Whatever happened, the mesh written back is valid: every applied flip was complete.
   m.Compact(mesh);

@@ -14,16 +14,30 @@
 namespace tetflow {
 
 struct TopologyOptions {
-  double quality_threshold = 0.4;  // epsilon of Algorithm 1 (Liu-Joe Q)
+  double quality_threshold = 0.4;  // epsilon of Algorithm 1, on the measure below
+  // Candidates are ranked, and tets picked, by min(Liu-Joe Q, dihedral score) (flip_measure.h:
+  // what the targets judge, a 12 deg and a 160 deg dihedral both score 0.22) instead of by Q
+  // alone (the paper's Algorithm 1, false).
+  bool dihedral_measure = true;
   int passes = 4;                  // sweeps of Algorithm 1
+  bool worst_first = false;        // visit a pass's bad tets by increasing measure, not by slot
   // Interface / exterior triangles are replaced only when all four (old and new) are within this
   // angle of each other. 3 degrees, measured with topology_bench on poly52_small: 1 deg allows
   // 16 interface operations (label volume drift 6.6e-5), 3 deg 55 (1.9e-4), 5 deg 74 (3.7e-4),
   // for the same Q < 0.2 count (63-66): 3 keeps the drift at a fifth of the 0.1 % budget.
   double coplanar_angle_deg = 3.0;
+  // Surface quads bent by more than the coplanar angle may still swap their diagonal when the
+  // wedge between the old and new triangles is thin (legality.h SurfaceChangeAllowed): within
+  // this angle, and the surface moving by at most thin_wedge_gap x the local edge length
+  // (0: off, coplanar only).
+  double thin_wedge_angle_deg = 30.0;
+  double thin_wedge_gap = 0.1;
   bool edge_removal = true;        // rings of >= 5 tets (interior) / >= 3 (exterior boundary)
   bool interface_flips = true;     // operations that replace interface or exterior triangles:
                                    // interface edge removal (Fig. 6), 2-2, boundary edge removal
+  // Interface and boundary operations (which spend the volume budget) are tried only for tets
+  // whose measure is below this (<= quality_threshold).
+  double surface_threshold = 0.3;
   double max_volume_change = 1e-3; // per label, relative to its input volume: budget for the net
                                    // volume moved by interface / boundary flips (thin wedges)
   int threads = 0;                 // 0 = all; the result does not depend on it (sequential)

@@ -1,7 +1,11 @@
 // What topological improvement alone does to a mesh: figures before / after, operation counts,
 // time, and the independent invariant check (CompareTopology).
 //   topology_bench IN|grid:N [OUT] [--passes N] [--threshold Q] [--coplanar DEG] [--budget REL]
-//                  [--no-edge-removal] [--no-interface-flips] [--feature DEG]
+//                  [--no-edge-removal] [--no-interface-flips] [--feature DEG] [--q-measure]
+//                  [--worst-first] [--thin-angle DEG] [--thin-gap FRACTION] [--worst K]
+// --q-measure ranks by Liu-Joe Q alone (the paper); --worst K lists the K worst tets left, with
+// their vertex classes, interface faces, edge rings and the best operation found for each
+// (run it with --passes 0 on a finished `tetflow improve` output to see what is left).
 // Build: add `add_executable(topology_bench topology_bench.cc)` +
 // `target_link_libraries(topology_bench PRIVATE tetflow_core)` to tests/bench/CMakeLists.txt.
 #include <chrono>
@@ -18,6 +22,7 @@
 #include "core/quality/tet_quality.h"
 #include "core/topology/invariants.h"
 #include "core/topology/topology.h"
+#include "core/topology/worst_tets.h"
 
 using namespace tetflow;
 
@@ -106,6 +111,7 @@ int main(int argc, char** argv) {
   std::string in, out;
   TopologyOptions o;
   double feature = 45;
+  int worst = 0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() { return i + 1 < argc ? std::atof(argv[++i]) : 0.0; };
@@ -116,6 +122,11 @@ int main(int argc, char** argv) {
     else if (a == "--feature") feature = next();
     else if (a == "--no-edge-removal") o.edge_removal = false;
     else if (a == "--no-interface-flips") o.interface_flips = false;
+    else if (a == "--q-measure") o.dihedral_measure = false;
+    else if (a == "--worst-first") o.worst_first = true;
+    else if (a == "--thin-angle") o.thin_wedge_angle_deg = next();
+    else if (a == "--thin-gap") o.thin_wedge_gap = next();
+    else if (a == "--worst") worst = static_cast<int>(next());
     else if (in.empty()) in = a;
     else out = a;
   }
@@ -163,6 +174,12 @@ int main(int argc, char** argv) {
               (long long)s.min_dihedral_below[1], (long long)s.min_dihedral_below[2],
               (long long)s.min_dihedral_below[3], (long long)s.max_dihedral_above_160);
   BadTetCensus(m, *iface, 0.2);
+  if (worst > 0) {
+    auto w = topology::DescribeWorstTets(m, *iface, o, worst);
+    std::printf("  worst %d tets (classes i/s/c/f; faces: . same label, Ln other label, ext; "
+                "edges: ring size, o open, xN label changes, C curve):\n%s",
+                worst, w.ok() ? w->c_str() : std::string(w.status().message()).c_str());
+  }
   std::printf("  ops:");
   for (const auto& [k, v] : r->counters) std::printf(" %s=%lld", k.c_str(), (long long)v);
   std::printf("\n  time: interface structure %.2f s, topology %.2f s (threshold %.2f, passes %d, "

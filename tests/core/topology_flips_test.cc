@@ -202,6 +202,7 @@ TEST(Flip22, CoplanarExteriorPairFlipped) {
   SegmentedMesh m = make(0);
   TopologyOptions o;
   o.quality_threshold = 1.0;
+  o.surface_threshold = 1.0;  // the bad tet has Q 0.355: try the boundary operations on it
   InvariantReport inv;
   const TopologyReport r = RunChecked(m, {}, o, &inv);
   EXPECT_EQ(r.counters.at("flip22"), 1);
@@ -246,6 +247,7 @@ TEST(InterfaceFlip44, CoplanarInterfaceRetriangulatedOnTheSamePatch) {
   SegmentedMesh m = FourTets(2.0, labels);
   TopologyOptions o;
   o.quality_threshold = 0.6;
+  o.surface_threshold = 0.6;
   InvariantReport inv;
   const TopologyReport r = RunChecked(m, {}, o, &inv);
   EXPECT_EQ(r.counters.at("interface_edge_removal"), 1);

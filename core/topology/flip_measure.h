@@ -1,0 +1,76 @@
+// The per-tet measure the flips rank candidates by and trigger on. The targets judge the min
+// Liu-Joe Q and the dihedral angles (min >= 12 deg, max <= 160 deg); a tet with Q 0.3 can still
+// have a 9 or a 165 deg dihedral, so ranking by Q alone keeps such tets. kQDihedral is
+// min(Q, S), S the dihedral score of the interior step's measure (core/geometry/tet_measure.h,
+// same formula, so both halves of the engine pull towards the same tets):
+//   s(theta) = sin(theta) / sin(70.53 deg)                        theta <= 90 deg
+//   s(theta) = sin(90 deg + (theta - 90 deg) 78/70) / sin(70.53)  theta >  90 deg
+// so 12 deg and 160 deg both score 0.2205, the regular tet scores 1, and S of a tet is the
+// minimum over its six angles (attained at its smallest or its largest angle).
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+
+#include "core/mesh/segmented_mesh.h"
+#include "core/quality/tet_quality.h"
+
+namespace tetflow::topology {
+
+enum class FlipMeasure : uint8_t {
+  kQ,          // Liu-Joe Q, eq. (1) (the paper's Algorithm 1)
+  kQDihedral,  // min(Q, S)
+};
+
+inline constexpr double kRegularDihedralSin = 0.9428090415820634;  // sin(acos(1/3))
+inline constexpr double kObtuseDihedralWarp = 78.0 / 70.0;
+
+// s(theta) of one dihedral angle (radians).
+inline double DihedralAngleScore(double theta) {
+  const double s = theta <= M_PI / 2 ? std::sin(theta)
+                                     : std::cos((theta - M_PI / 2) * kObtuseDihedralWarp);
+  return s / kRegularDihedralSin;
+}
+
+// S of the tet (a, b, c, d), any orientation; 0 when a face has zero area.
+inline double DihedralScore(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
+  const Vec3* p[4] = {&a, &b, &c, &d};
+  Vec3 n[4];  // unit normals of the faces opposite each vertex, one winding (all in or all out)
+  for (int i = 0; i < 4; ++i) {
+    const auto& f = kTetFaces[i];
+    const Vec3 v = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
+    const double len = v.norm();
+    if (!(len > 0)) return 0.0;
+    n[i] = v / len;
+  }
+  // The edge opposite the pair of faces (k, l) has interior angle pi - angle(n_k, n_l):
+  // cos = -n_k . n_l. Smallest angle: largest cosine; largest angle: smallest cosine.
+  double cmax = -2, cmin = 2;
+  int kmax = 0, lmax = 1, kmin = 0, lmin = 1;
+  for (int k = 0; k < 4; ++k)
+    for (int l = k + 1; l < 4; ++l) {
+      const double c = -n[k].dot(n[l]);
+      if (c > cmax) cmax = c, kmax = k, lmax = l;
+      if (c < cmin) cmin = c, kmin = k, lmin = l;
+    }
+  const double s_small = n[kmax].cross(n[lmax]).norm();  // sin of the smallest angle
+  double s_large;
+  if (cmin >= 0) {
+    s_large = n[kmin].cross(n[lmin]).norm();  // largest angle <= 90 deg
+  } else {
+    const double theta = std::atan2(n[kmin].cross(n[lmin]).norm(), cmin);
+    s_large = std::cos((theta - M_PI / 2) * kObtuseDihedralWarp);  // < 0 beyond 170.8 deg
+  }
+  return std::min(s_small, s_large) / kRegularDihedralSin;
+}
+
+// The measure of tet (a, b, c, d) (positive orientation assumed; an inverted tet's Q < 0).
+inline double TetFlipMeasure(FlipMeasure m, const Vec3& a, const Vec3& b, const Vec3& c,
+                             const Vec3& d) {
+  const double q = LiuJoeQ(a, b, c, d);
+  if (m == FlipMeasure::kQ || !(q > 0)) return q;
+  return std::min(q, DihedralScore(a, b, c, d));
+}
+
+}  // namespace tetflow::topology
