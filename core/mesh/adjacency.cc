@@ -155,7 +155,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
       }
     }
   }
-#pragma omp parallel reduction(min : first_duplicate)
+#pragma omp parallel
   {
     std::vector<FaceRecord> buf;
     std::vector<int64_t> start(span + 1);
@@ -198,9 +198,6 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
             const int32_t t = static_cast<int32_t>(i0 / 4), u = static_cast<int32_t>(i1 / 4);
             nb[t][i0 % 4] = u;
             nb[u][i1 % 4] = t;
-            // Two tets on one face with the same opposite vertex are the same tet twice.
-            if (mesh.tets[t][i0 % 4] == mesh.tets[u][i1 % 4])
-              first_duplicate = std::min<int64_t>(first_duplicate, std::min(t, u));
           } else if (y - x > 2 && bad[p].a < 0) {
             BadFace& b = bad[p];
             b.a = bucket[x].a;
@@ -224,6 +221,17 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
         "has at most two tets on a face",
         b.a + 1, b.b + 1, b.c + 1, tets.size(), tets[0] + 1, tets[1] + 1, tets[2] + 1,
         tets.size() > 3 ? " ..." : ""));
+  }
+  // Two tets that share two faces have the same four vertices (two faces of a tet hold all of
+  // them): a duplicate tet shows as a repeated neighbour, found in order without reading the
+  // tets again.
+#pragma omp parallel for schedule(static) reduction(min : first_duplicate)
+  for (int64_t t = 0; t < nt; ++t) {
+    const auto& n = nb[t];
+    for (int i = 0; i < 4; ++i)
+      for (int j = i + 1; j < 4; ++j)
+        if (n[i] != kNoTet && n[i] == n[j])
+          first_duplicate = std::min<int64_t>(first_duplicate, std::min<int64_t>(t, n[i]));
   }
   if (first_duplicate < nt) {
     const int32_t t = static_cast<int32_t>(first_duplicate);
