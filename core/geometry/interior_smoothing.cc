@@ -72,7 +72,8 @@ void Gather(const GeomContext& ctx, int32_t v, const std::vector<double>& tq, St
   const auto tets = ctx.vt.of(v);
   const int n = int(tets.size());
   s.tet.assign(tets.begin(), tets.end());
-  s.p.resize(n), s.slot.resize(n), s.q.resize(n), s.q_try.resize(n), s.g.resize(n);
+  s.p.resize(n), s.slot.resize(n), s.q.resize(n), s.q_try.resize(n);
+  if (s.g.size() < size_t(n)) s.g.resize(n);
   s.worst = 1e300, s.energy = 0, s.bad = 0;
   for (int k = 0; k < n; ++k) {
     const Tet& tv = ctx.mesh->tets[tets[k]];
@@ -163,7 +164,7 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMe
       // worst rises (by a relative 1e-4 at least, so that vertices converge) and no tet is
       // pushed into the lowest bin (a lexicographic max-min: raising one sliver must not make
       // several new bad tets), and the energy does not rise.
-      const double floor = energy_mode ? s.worst : s.worst + 1e-4 * s.worst + 1e-9;
+      const double floor = energy_mode ? s.worst : s.worst + 1e-4 * std::abs(s.worst) + 1e-9;
       if (!Evaluate(s, p, measure, floor, &t)) continue;
       const bool ok = energy_mode ? (t.energy < s.energy * (1 - 1e-6) && t.worst >= s.worst)
                                   : (t.bad <= s.bad && t.energy <= s.energy);
@@ -204,15 +205,23 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMe
     for (int it = 0; it < 5 && s.worst < o.target_quality; ++it) {
       const Eigen::Matrix3d P = MoveProjector(ctx, v);
       int na = 0;
-      const double tol = s.worst * 0.05 + 1e-4;  // active set: within 5 % of the worst
-      for (int k = 0; k < s.size(); ++k)
-        if (s.q[k] <= s.worst + tol) s.g[na++] = P * grad(k);
+      const double tol = std::abs(s.worst) * 0.05 + 1e-4;  // active set: within 5 % of the worst
+      for (int k = 0; k < s.size(); ++k) {
+        if (s.q[k] > s.worst + tol) continue;
+        if (int(s.g.size()) < na + 7) s.g.resize(na + 7);
+        const std::array<Vec3, 4>& c = s.p[k];
+        const Vec3* q[4] = {&c[0], &c[1], &c[2], &c[3]};
+        const int nc = MeasureComponents(measure, q, s.slot[k], s.worst + tol, &s.g[na]);
+        for (int j = na; j < na + nc; ++j) s.g[j] = P * s.g[j];
+        na += nc;
+      }
+      if (na == 0) break;
       const Vec3 d = MinNormPoint(s.g.data(), na);
       const double dl = d.norm();
       if (!(dl > 1e-14) || !std::isfinite(dl)) break;
-      // First step: where the linear model of the active tets would gain 0.5 worst, within
-      // [1e-3 L, 0.25 L].
-      const double r = std::min(0.25 * L, std::max(1e-3 * L, 0.5 * s.worst / dl));
+      // First step: where the linear model of the active tets would gain half the worst (at
+      // least 0.05: dihedral measures of near-flat tets are 0 or negative), within [1e-3 L, 0.25 L].
+      const double r = std::min(0.25 * L, std::max(1e-3 * L, 0.5 * std::max(s.worst, 0.05) / dl));
       if (!try_line(d / dl, r, false, 8)) break;
     }
   }

@@ -17,26 +17,35 @@ double TriangleQuality(const Vec3& a, const Vec3& b, const Vec3& c) {
 }
 
 absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_angle_deg,
-                                            double max_distance, double q_floor, int threads) {
+                                            double max_distance, double q_floor, int threads,
+                                            const std::function<bool()>& cancelled,
+                                            TetNeighbors* neighbors_out) {
   GeomContext ctx;
   ctx.mesh = &mesh;
   ctx.surface_only = mesh.is_surface_only();
   ctx.threads = std::max(threads, 1);
   ctx.q_floor = q_floor;
   ctx.max_distance = max_distance;
+  ctx.cancelled = cancelled;
+  auto stop = [&] { return cancelled && cancelled(); };
+  const auto kCancelled = [] { return absl::CancelledError("MakeGeomContext: cancelled while setting up"); };
   InterfaceStructure iface;
   if (ctx.surface_only) {
-    auto s = BuildSurfaceInterfaceStructure(mesh, feature_angle_deg);
+    auto s = BuildSurfaceInterfaceStructure(mesh, feature_angle_deg, cancelled);
     if (!s.ok()) return s.status();
     iface = std::move(*s);
   } else {
     auto nb = BuildTetNeighbors(mesh);
     if (!nb.ok()) return nb.status();
-    auto s = BuildInterfaceStructure(mesh, *nb, feature_angle_deg);
+    if (stop()) return kCancelled();
+    auto s = BuildInterfaceStructure(mesh, *nb, feature_angle_deg, cancelled);
     if (!s.ok()) return s.status();
     iface = std::move(*s);
+    if (neighbors_out) *neighbors_out = std::move(*nb);
   }
+  if (stop()) return kCancelled();
   ctx.original = OriginalInterface(mesh.points, iface);
+  if (stop()) return kCancelled();
   ctx.orig_patch = iface.vertex_patch;
   ctx.orig_curve = iface.vertex_curve;
   ctx.hint.assign(mesh.points.size(), -1);
@@ -53,16 +62,17 @@ absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_
     }
   }
   ctx.iface = std::move(iface);
-  ctx.Refresh();
+  if (stop() || !ctx.Refresh()) return kCancelled();
   return ctx;
 }
 
-void GeomContext::Refresh() {
+bool GeomContext::Refresh() {
   const size_t n = mesh->points.size();
   interior_key.clear();
   interior_snapshot.clear();
   interior_settled.clear();
   if (!surface_only) vt = BuildVertexTets(*mesh);
+  if (cancelled && cancelled()) return false;
   vtri_offsets.assign(n + 1, 0);
   for (const Tri& t : iface.triangles)
     for (int32_t v : t) ++vtri_offsets[v + 1];
@@ -78,6 +88,10 @@ void GeomContext::Refresh() {
   std::vector<int32_t> stamp;
   int32_t ncolours = 0;
   for (size_t v = 0; v < n; ++v) {
+    if ((v & 0xffff) == 0 && cancelled && cancelled()) {
+      colours.clear();
+      return false;
+    }
     if (!movable(int32_t(v))) continue;
     auto mark = [&](int32_t u) {
       const int32_t c = colour[u];
@@ -98,6 +112,7 @@ void GeomContext::Refresh() {
   colours.assign(ncolours, {});
   for (size_t v = 0; v < n; ++v)
     if (colour[v] >= 0) colours[colour[v]].push_back(int32_t(v));
+  return true;
 }
 
 double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad) {

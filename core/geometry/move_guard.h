@@ -64,8 +64,9 @@ struct GeomContext {
   std::vector<Vec3> interior_snapshot;
   std::vector<char> interior_settled;
 
-  // Rebuilds adjacency and colours after the tets changed (topology step) or at start.
-  void Refresh();
+  // Rebuilds adjacency and colours after the tets changed (topology step) or at start. Polls
+  // `cancelled`; returns false (colours left empty) when it answered true.
+  bool Refresh();
   absl::Span<const int32_t> tris_of(int32_t v) const {
     return absl::MakeConstSpan(vtri.data() + vtri_offsets[v], vtri.data() + vtri_offsets[v + 1]);
   }
@@ -74,8 +75,12 @@ struct GeomContext {
 
 // Builds the context for `mesh` (tet mesh, or surface-only): the interface structure, the frozen
 // copy of the input interface, hints, adjacency and colours. `max_distance` is absolute.
+// `cancelled` (kept as ctx.cancelled) is polled between the phases and within the long loops:
+// CancelledError when it answers true. `neighbors_out`, if given, receives the tet neighbours.
 absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_angle_deg,
-                                            double max_distance, double q_floor, int threads);
+                                            double max_distance, double q_floor, int threads,
+                                            const std::function<bool()>& cancelled = nullptr,
+                                            TetNeighbors* neighbors_out = nullptr);
 
 // Worst quality of the elements around v (tets: Liu-Joe Q; surface mode: triangle quality
 // 4 sqrt(3) A / sum e^2 of its interface triangles) with v at `p`; sets *valid to false when one

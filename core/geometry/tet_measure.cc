@@ -23,19 +23,19 @@ Vec3 LiuJoeQGradient(const Vec3* p[4], int i) {
   return kLiuJoeConstant * (gV / s15 - 1.5 * V * gS / (s15 * S));
 }
 
-double DihedralMeasure(const Vec3* p[4], int i, Vec3* grad) {
-  if (grad) *grad = Vec3::Zero();
+namespace {
+
+// The six scored angles s_e of the tet and, for vertex i >= 0, their gradients. Returns false for
+// a degenerate tet (a face of zero area).
+bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6]) {
   Vec3 N[4];  // N[k]: outward normal (2 x area) of the face opposite k, for a positive tet
   double N2[4];
   for (int k = 0; k < 4; ++k) {
     const auto& f = kTetFaces[k];
     N[k] = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
     N2[k] = N[k].squaredNorm();
-    if (!(N2[k] > 0)) return 0;
+    if (!(N2[k] > 0)) return false;
   }
-  if (!(SignedVolume(*p[0], *p[1], *p[2], *p[3]) > 0)) return -1;
-  double best = 1e300, best_slope = 0;
-  int best_e = -1;
   for (int e = 0; e < 6; ++e) {
     const int a = kTetEdges[e][0], b = kTetEdges[e][1];
     int c = -1, d = -1;
@@ -43,39 +43,61 @@ double DihedralMeasure(const Vec3* p[4], int i, Vec3* grad) {
       if (m != a && m != b) (c < 0 ? c : d) = m;
     // Edge (a, b) lies on the faces opposite c and d: theta = pi - angle(N_c, N_d).
     const double theta = std::atan2(N[c].cross(N[d]).norm(), -N[c].dot(N[d]));
-    double s, slope;  // s(theta) and ds/dtheta
+    double slope;  // ds/dtheta
     if (theta <= M_PI / 2) {
-      s = std::sin(theta), slope = std::cos(theta);
+      s[e] = std::sin(theta) / kRegularDihedralSine, slope = std::cos(theta);
     } else {
       const double phi = M_PI / 2 + (theta - M_PI / 2) * kObtuseWarp;
-      s = std::sin(phi), slope = kObtuseWarp * std::cos(phi);
+      s[e] = std::sin(phi) / kRegularDihedralSine, slope = kObtuseWarp * std::cos(phi);
     }
-    if (s < best) best = s, best_slope = slope, best_e = e;
-  }
-  if (grad && i >= 0) {
-    const int a = kTetEdges[best_e][0], b = kTetEdges[best_e][1];
-    int c = -1, d = -1;
-    for (int m = 0; m < 4; ++m)
-      if (m != a && m != b) (c < 0 ? c : d) = m;
-    const Vec3 e = *p[b] - *p[a];
-    const double el = e.norm(), e2 = el * el;
+    if (i < 0) continue;
     // Moving a wing vertex along the outward normal of its face (the face holding the edge and
     // it, i.e. the face opposite the other wing) opens the angle at rate |e| / (2 area):
     // grad_c theta = |e| N_d / |N_d|^2, grad_d theta = |e| N_c / |N_c|^2. The edge's end points
     // take the lever combination that makes the gradients sum to zero (translation) and carry
     // no torque (rotation): grad_a = -(1 - s_c) grad_c - (1 - s_d) grad_d, grad_b = -s_c grad_c
     // - s_d grad_d, s_x = (x - a).e / |e|^2.
+    const Vec3 ev = *p[b] - *p[a];
+    const double el = ev.norm(), e2 = el * el;
     const Vec3 gc = el * N[d] / N2[d], gd = el * N[c] / N2[c];
-    Vec3 g;
-    if (i == c) g = gc;
-    else if (i == d) g = gd;
+    Vec3 gt;
+    if (i == c) gt = gc;
+    else if (i == d) gt = gd;
     else {
-      const double sc = (*p[c] - *p[a]).dot(e) / e2, sd = (*p[d] - *p[a]).dot(e) / e2;
-      g = i == a ? Vec3(-(1 - sc) * gc - (1 - sd) * gd) : Vec3(-sc * gc - sd * gd);
+      const double sc = (*p[c] - *p[a]).dot(ev) / e2, sd = (*p[d] - *p[a]).dot(ev) / e2;
+      gt = i == a ? Vec3(-(1 - sc) * gc - (1 - sd) * gd) : Vec3(-sc * gc - sd * gd);
     }
-    *grad = best_slope / kRegularDihedralSine * g;
+    g[e] = slope / kRegularDihedralSine * gt;
   }
-  return best / kRegularDihedralSine;
+  return true;
+}
+
+}  // namespace
+
+double DihedralMeasure(const Vec3* p[4], int i, Vec3* grad) {
+  if (grad) *grad = Vec3::Zero();
+  double s[6];
+  Vec3 g[6];
+  if (!DihedralScores(p, grad ? i : -1, s, g)) return 0;
+  if (!(SignedVolume(*p[0], *p[1], *p[2], *p[3]) > 0)) return -1;
+  int best = 0;
+  for (int e = 1; e < 6; ++e)
+    if (s[e] < s[best]) best = e;
+  if (grad && i >= 0) *grad = g[best];
+  return s[best];
+}
+
+int MeasureComponents(TetMeasure m, const Vec3* p[4], int i, double limit, Vec3* grads) {
+  int n = 0;
+  if (m != TetMeasure::kQ) {
+    double s[6];
+    Vec3 g[6];
+    if (!DihedralScores(p, i, s, g)) return 0;
+    for (int e = 0; e < 6; ++e)
+      if (s[e] <= limit) grads[n++] = g[e];
+  }
+  if (m != TetMeasure::kDihedral && LiuJoeQ(*p[0], *p[1], *p[2], *p[3]) <= limit) grads[n++] = LiuJoeQGradient(p, i);
+  return n;
 }
 
 double MeasureTet(TetMeasure m, const Vec3* p[4], int i, Vec3* grad) {

@@ -28,6 +28,11 @@ double DihedralMeasure(const Vec3* p[4], int i = -1, Vec3* grad = nullptr);
 // Gradient of the Liu-Joe Q (eq. (1)) of tet (p0..p3) with respect to vertex i.
 Vec3 LiuJoeQGradient(const Vec3* p[4], int i);
 
+// The smooth parts of the measure (the six scored angles, Q) whose value is at most `limit`,
+// as gradients with respect to vertex i written to grads[0..7); returns how many. The max-min
+// step needs them all: raising the smallest angle of a sliver alone lowers its largest.
+int MeasureComponents(TetMeasure m, const Vec3* p[4], int i, double limit, Vec3* grads);
+
 // The measure of the tet, and (if grad) its gradient with respect to vertex i.
 double MeasureTet(TetMeasure m, const Vec3* p[4], int i = -1, Vec3* grad = nullptr);
 

@@ -36,7 +36,10 @@ Vec3 TriNormal(const std::vector<Vec3>& p, const Tri& t) {
 absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
     size_t num_points, const std::vector<Vec3>& points, std::vector<Tri> triangles,
     std::vector<std::array<int32_t, 2>> pairs, std::vector<int32_t> triangle_tet,
-    const SegmentedMesh* mesh, const VertexTets* vt, double feature_angle_deg) {
+    const SegmentedMesh* mesh, const VertexTets* vt, double feature_angle_deg,
+    const CancelPoll& cancelled) {
+  auto stop = [&] { return cancelled && cancelled(); };
+  const auto kCancelled = [] { return absl::CancelledError("BuildInterfaceStructure: cancelled"); };
   InterfaceStructure s;
   s.triangles = std::move(triangles);
   s.triangle_labels = std::move(pairs);
@@ -49,6 +52,7 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
   for (int32_t t = 0; t < nt; ++t)
     for (int k = 0; k < 3; ++k) et.emplace_back(EdgeKey(s.triangles[t][k], s.triangles[t][(k + 1) % 3]), t);
   std::sort(et.begin(), et.end());
+  if (stop()) return kCancelled();
 
   // Patches: triangles of one label pair connected across edges with exactly two interface
   // triangles (a non-manifold edge separates patches).
@@ -71,6 +75,7 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
     s.triangle_patch[t] = root_patch[r];
   }
 
+  if (stop()) return kCancelled();
   // Curve edges: != 2 triangles, two patches, or a fold sharper than the feature angle.
   const double cos_feature = std::cos(feature_angle_deg * M_PI / 180.0);
   struct Candidate {
@@ -195,6 +200,7 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
       if (alive[k]) kept.push_back(cand[k]);
     cand.swap(kept);
   }
+  if (stop()) return kCancelled();
   std::vector<std::pair<int32_t, int32_t>> curve_edge_list;
   // For the corner test: the patch set of each curve edge.
   std::vector<std::array<int32_t, 3>> curve_edge_patches;
@@ -231,6 +237,7 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
   s.vertex_patch.assign(num_points, -1);
   s.vertex_curve.assign(num_points, -1);
   for (size_t v = 0; v < num_points; ++v) {
+    if ((v & 0xffff) == 0 && stop()) return kCancelled();
     const int64_t t0 = toff[v], t1 = toff[v + 1];
     if (t0 == t1) continue;  // no interface triangle: interior
     const int64_t ncurve = coff[v + 1] - coff[v];
@@ -298,6 +305,7 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
     s.vertex_class[v] = c;
   }
 
+  if (stop()) return kCancelled();
   // Curves: walk from every fixed vertex along its curve edges, then close the loops left.
   std::vector<char> edge_used(curve_edge_list.size(), 0);
   auto other = [&](int32_t e, int32_t v) {
@@ -342,7 +350,8 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
 
 absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& mesh,
                                                            const TetNeighbors& neighbors,
-                                                           double feature_angle_deg) {
+                                                           double feature_angle_deg,
+                                                           const CancelPoll& cancelled) {
   if (neighbors.size() != mesh.tets.size())
     return absl::InvalidArgumentError(absl::StrCat("BuildInterfaceStructure: ", neighbors.size(),
                                                    " neighbour rows for ", mesh.tets.size(), " tets"));
@@ -350,6 +359,8 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& 
   std::vector<std::array<int32_t, 2>> pairs;
   std::vector<int32_t> ttet;
   for (size_t t = 0; t < mesh.tets.size(); ++t) {
+    if ((t & 0xfffff) == 0 && cancelled && cancelled())
+      return absl::CancelledError("BuildInterfaceStructure: cancelled");
     const int32_t l = mesh.labels[t];
     for (int f = 0; f < 4; ++f) {
       const int32_t nb = neighbors[t][f];
@@ -361,13 +372,15 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& 
       ttet.push_back(int32_t(t));
     }
   }
+  if (cancelled && cancelled()) return absl::CancelledError("BuildInterfaceStructure: cancelled");
   const VertexTets vt = BuildVertexTets(mesh);
   return BuildInterfaceFromTriangles(mesh.points.size(), mesh.points, std::move(tris), std::move(pairs),
-                                     std::move(ttet), &mesh, &vt, feature_angle_deg);
+                                     std::move(ttet), &mesh, &vt, feature_angle_deg, cancelled);
 }
 
 absl::StatusOr<InterfaceStructure> BuildSurfaceInterfaceStructure(const SegmentedMesh& mesh,
-                                                                  double feature_angle_deg) {
+                                                                  double feature_angle_deg,
+                                                                  const CancelPoll& cancelled) {
   std::vector<std::array<int32_t, 2>> pairs;
   pairs.reserve(mesh.triangles.size());
   for (size_t t = 0; t < mesh.triangles.size(); ++t) {
@@ -383,7 +396,7 @@ absl::StatusOr<InterfaceStructure> BuildSurfaceInterfaceStructure(const Segmente
   }
   return BuildInterfaceFromTriangles(mesh.points.size(), mesh.points, mesh.triangles, std::move(pairs),
                                      std::vector<int32_t>(mesh.triangles.size(), -1), nullptr, nullptr,
-                                     feature_angle_deg);
+                                     feature_angle_deg, cancelled);
 }
 
 }  // namespace tetflow

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "absl/container/flat_hash_set.h"
@@ -55,22 +56,29 @@ struct InterfaceStructure {
   bool is_curve_edge(int32_t a, int32_t b) const { return curve_edges.contains(EdgeKey(a, b)); }
 };
 
+// Polled between the phases of the builders below and every 65536 items of their long loops
+// (well under a second apart on 3 M tets); when it answers true they return CancelledError.
+using CancelPoll = std::function<bool()>;
+
 // Builds the structure from tet labels (file triangles are not used). `feature_angle_deg`: an
 // edge inside one patch whose two triangles' normals differ by more than this is a curve edge.
 absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& mesh,
                                                            const TetNeighbors& neighbors,
-                                                           double feature_angle_deg);
+                                                           double feature_angle_deg,
+                                                           const CancelPoll& cancelled = nullptr);
 
 // Surface-only meshes (mesh.is_surface_only()): the interface is the file's triangles, with
 // ref = 1000*lo + hi giving the label pair (a ref below 1000 is the pair (0, ref)).
 absl::StatusOr<InterfaceStructure> BuildSurfaceInterfaceStructure(const SegmentedMesh& mesh,
-                                                                  double feature_angle_deg);
+                                                                  double feature_angle_deg,
+                                                                  const CancelPoll& cancelled = nullptr);
 
 // The common part: patches, curves and classes from given interface triangles and label pairs.
 // `mesh`/`vt` (optional) let the vertex test reject vertices touching tets of other labels.
 absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
     size_t num_points, const std::vector<Vec3>& points, std::vector<Tri> triangles,
     std::vector<std::array<int32_t, 2>> pairs, std::vector<int32_t> triangle_tet,
-    const SegmentedMesh* mesh, const VertexTets* vt, double feature_angle_deg);
+    const SegmentedMesh* mesh, const VertexTets* vt, double feature_angle_deg,
+    const CancelPoll& cancelled = nullptr);
 
 }  // namespace tetflow

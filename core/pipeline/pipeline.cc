@@ -110,26 +110,25 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
   // Surface-only meshes: no move may lower a vertex's worst triangle (floor 1); the triangles are
   // the mesh there, not the boundary of tets that the interior step repairs.
-  auto made = MakeGeomContext(mesh, options.feature_angle, 0, surface_only ? 1.0 : options.quality_floor,
-                              threads);
-  if (!made.ok()) return made.status();
-  GeomContext ctx = std::move(*made);
-  ctx.mesh = &mesh;
-  const std::vector<VertexClass> input_class = ctx.iface.vertex_class;
-  TetNeighbors neighbors;
-  if (!surface_only) {
-    auto nb = BuildTetNeighbors(mesh);
-    if (!nb.ok()) return nb.status();
-    neighbors = std::move(*nb);
-  }
-
-  // Cancellation: polled between colours of every sweep (well under a second each) and between
-  // steps; once it answered true, it stays true.
+  // Cancellation: polled in the set-up (between its phases and within its long loops), between
+  // colours of every sweep (well under a second each) and between steps; once it answered true,
+  // it stays true.
   bool was_cancelled = false;
-  ctx.cancelled = [&]() {
+  const std::function<bool()> poll = [&]() {
     if (!was_cancelled && cancelled && cancelled()) was_cancelled = true;
     return was_cancelled;
   };
+  TetNeighbors neighbors;
+  auto made = MakeGeomContext(mesh, options.feature_angle, 0, surface_only ? 1.0 : options.quality_floor,
+                              threads, poll, surface_only ? nullptr : &neighbors);
+  if (!made.ok()) {
+    if (was_cancelled) return absl::CancelledError("Improve: cancelled while setting up; the mesh is unchanged");
+    return made.status();
+  }
+  GeomContext ctx = std::move(*made);
+  ctx.mesh = &mesh;
+  ctx.cancelled = poll;
+  const std::vector<VertexClass> input_class = ctx.iface.vertex_class;
 
   ImproveResult result;
   QualityStats stats = ComputeStats(mesh, surface_only ? nullptr : &neighbors);
@@ -279,13 +278,16 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       auto nb = BuildTetNeighbors(mesh);
       if (!nb.ok()) return nb.status();
       neighbors = std::move(*nb);
-      auto s2 = BuildInterfaceStructure(mesh, neighbors, options.feature_angle);
-      if (!s2.ok()) return s2.status();
+      auto s2 = BuildInterfaceStructure(mesh, neighbors, options.feature_angle, ctx.cancelled);
+      if (!s2.ok()) {
+        if (ctx.cancelled()) break;
+        return s2.status();
+      }
       for (size_t v = 0; v < mesh.points.size(); ++v)
         if (s2->vertex_class[v] != input_class[v] || ctx.iface.vertex_class[v] == VertexClass::kFixed)
           s2->vertex_class[v] = VertexClass::kFixed;
       ctx.iface = std::move(*s2);
-      ctx.Refresh();
+      if (!ctx.Refresh()) break;  // cancelled
       stats = ComputeStats(mesh, &neighbors);
       StepOutcome o;
       o.counters = tr->counters;

@@ -109,6 +109,24 @@ TEST(Improve, CancelsAndLeavesAValidMesh) {
     ASSERT_EQ(CertainOrientation(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]), 1);
 }
 
+TEST(Improve, SetUpPollsCancellationAndLeavesTheMeshUnchanged) {
+  // Cancelled at the k-th poll: the first polls come from the set-up (interface structure,
+  // original interface, colouring), before any step; every k gives CancelledError and a valid mesh.
+  for (int k = 1; k <= 12; ++k) {
+    SegmentedMesh m = Jittered(6, Ball, 8);
+    const std::vector<Vec3> p0 = m.points;
+    int calls = 0, reports = 0;
+    auto r = Improve(m, Geometric(), [&](const StepReport&) { ++reports; }, [&] { return ++calls >= k; });
+    EXPECT_TRUE(absl::IsCancelled(r.status())) << k << ": " << r.status();
+    if (k == 1) {
+      EXPECT_EQ(reports, 0);
+      EXPECT_EQ(m.points, p0);
+    }
+    for (const Tet& t : m.tets)
+      ASSERT_EQ(CertainOrientation(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]), 1);
+  }
+}
+
 TEST(Improve, SurfaceOnlyMeshReportsTriangleAngles) {
   SegmentedMesh tm = Jittered(5, [](int i, int, int) { return i < 2 ? 1 : 2; }, 9);
   // The interface and boundary triangles of a tet mesh as a segmented surface.
