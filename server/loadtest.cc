@@ -18,6 +18,7 @@
 #include "absl/strings/str_cat.h"
 #include <grpcpp/grpcpp.h>
 
+#include "core/mesh/example_meshes.h"
 #include "server/mesh_convert.h"
 #include "server/server.h"
 #include <numeric>
@@ -57,29 +58,7 @@ double Pct(std::vector<double> v, double p) {
 
 // n^3 unit cubes, 6 tets each (Kuhn), two labels in alternating slabs.
 tetflow::SegmentedMesh Grid(int n) {
-  tetflow::SegmentedMesh m;
-  auto id = [n](int i, int j, int k) { return (k * (n + 1) + j) * (n + 1) + i; };
-  for (int k = 0; k <= n; ++k)
-    for (int j = 0; j <= n; ++j)
-      for (int i = 0; i <= n; ++i) m.points.emplace_back(i, j, k);
-  const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
-  for (int k = 0; k < n; ++k)
-    for (int j = 0; j < n; ++j)
-      for (int i = 0; i < n; ++i)
-        for (const auto& p : perms) {
-          int c[3] = {i, j, k};
-          tetflow::Tet t;
-          t[0] = id(c[0], c[1], c[2]);
-          for (int s = 0; s < 3; ++s) {
-            c[p[s]] += 1;
-            t[s + 1] = id(c[0], c[1], c[2]);
-          }
-          const auto &a = m.points[t[0]], &b = m.points[t[1]], &cc = m.points[t[2]], &d = m.points[t[3]];
-          if ((b - a).dot((cc - a).cross(d - a)) < 0) std::swap(t[2], t[3]);
-          m.tets.push_back(t);
-          m.labels.push_back(i % 2 ? 1 : 2);
-        }
-  return m;
+  return tetflow::MakeLabeledGrid(n, 1.0, [](int i, int, int) { return i % 2 ? 1 : 2; });
 }
 
 }  // namespace
