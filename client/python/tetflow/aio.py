@@ -11,16 +11,14 @@ by sequence number, exceptions carrying the server's reason.
 from __future__ import annotations
 
 import asyncio
-import os
-import uuid
 from typing import AsyncIterator, List, Optional, Sequence
 
 import grpc
 import grpc.aio
 
-from . import _stubs, convert, errors, meshdata
-from .client import (CHUNK_BYTES, RETRY_CODES, Backoff, arrays_chunks, channel_credentials,
-                     file_chunks, raise_for_state)
+from . import _stubs, convert, meshdata
+from .client import (Backoff, WatchState, channel_credentials, raise_for_state, retry_delay,
+                     submit_header, submit_requests)
 from .convert import Event, JobInfo
 
 
@@ -53,47 +51,22 @@ class Client:
             try:
                 return await method(request, timeout=self.timeout, metadata=self._metadata)
             except grpc.aio.AioRpcError as e:
-                if e.code() in RETRY_CODES:
-                    d = backoff.next_delay()
-                    if d is not None:
-                        await asyncio.sleep(d)
-                        continue
-                raise errors.from_rpc_error(e) from None
+                await asyncio.sleep(retry_delay(backoff, e))
 
     async def submit(self, mesh, *, name: str = "", format: Optional[str] = None,
                      request_id: Optional[str] = None, options: Optional[dict] = None,
                      **engine_options) -> JobInfo:
-        kind, value = meshdata.coerce(mesh)
-        opts = {k: convert.option_text(v) for k, v in dict(options or {}, **engine_options).items()}
-        header = self.pb2.SubmitHeader(request_id=request_id or uuid.uuid4().hex, options=opts,
-                                       name=name)
-        if kind == "path":
-            header.encoding = self.pb2.MESH_ENCODING_FILE
-            header.file_name = os.path.basename(value)
-            header.format = format or ""
-            header.name = name or os.path.basename(value)
-        else:
-            header.encoding = self.pb2.MESH_ENCODING_ARRAYS
-
-        def requests():
-            yield self.pb2.SubmitJobRequest(header=header)
-            chunks = (file_chunks(self.pb2, value, CHUNK_BYTES) if kind == "path"
-                      else arrays_chunks(self.pb2, value, CHUNK_BYTES))
-            for c in chunks:
-                yield self.pb2.SubmitJobRequest(chunk=c)
-
+        kind, value, header = submit_header(self.pb2, mesh, name=name, format=format,
+                                            request_id=request_id, options=options,
+                                            engine_options=engine_options)
         backoff = Backoff(self.retry_seconds)
         while True:
             try:
-                job = await self.stub.SubmitJob(requests(), metadata=self._metadata)
+                job = await self.stub.SubmitJob(submit_requests(self.pb2, header, kind, value),
+                                                metadata=self._metadata)
                 return JobInfo.from_proto(job)
             except grpc.aio.AioRpcError as e:
-                if e.code() in RETRY_CODES:
-                    d = backoff.next_delay()
-                    if d is not None:
-                        await asyncio.sleep(d)
-                        continue
-                raise errors.from_rpc_error(e) from None
+                await asyncio.sleep(retry_delay(backoff, e))
 
     async def get(self, job_id: str) -> JobInfo:
         return JobInfo.from_proto(await self._call(self.stub.GetJob,
@@ -120,33 +93,22 @@ class Client:
     async def events(self, job_id: str, after_sequence: int = 0) -> AsyncIterator[Event]:
         """Events with sequence > after_sequence until the job is terminal; resumes by sequence
         when the server goes away."""
-        last = after_sequence
-        backoff = Backoff(self.retry_seconds)
+        w = WatchState(job_id, after_sequence, self.retry_seconds)
         while True:
             try:
-                call = self.stub.WatchJob(self.pb2.WatchJobRequest(job_id=job_id,
-                                                                   after_sequence=last),
-                                          metadata=self._metadata)
+                call = self.stub.WatchJob(w.request(self.pb2), metadata=self._metadata)
                 async for e in call:
-                    if e.sequence <= last:
+                    ev = w.accept(e)
+                    if ev is None:
                         continue
-                    last = e.sequence
-                    backoff = Backoff(self.retry_seconds)
-                    ev = Event.from_proto(e)
                     yield ev
                     if ev.terminal:
                         return
-                info = await self.get(job_id)
-                if info.done and info.last_sequence <= last:
+                if w.finished(await self.get(job_id)):
                     return
             except grpc.aio.AioRpcError as e:
-                if e.code() not in RETRY_CODES:
-                    raise errors.from_rpc_error(e) from None
-            d = backoff.next_delay()
-            if d is None:
-                raise errors.Unavailable("lost the watch of job %s" % job_id,
-                                         grpc.StatusCode.UNAVAILABLE)
-            await asyncio.sleep(d)
+                w.failed(e)
+            await asyncio.sleep(w.resume_delay())
 
     async def wait(self, job_id: str, check: bool = True, on_event=None) -> JobInfo:
         async for ev in self.events(job_id):
@@ -174,9 +136,4 @@ class Client:
                                            np.asarray(tv, np.int32).reshape(-1, 4),
                                            np.asarray(tl, np.int32))
             except grpc.aio.AioRpcError as e:
-                if e.code() in RETRY_CODES:
-                    d = backoff.next_delay()
-                    if d is not None:
-                        await asyncio.sleep(d)
-                        continue
-                raise errors.from_rpc_error(e) from None
+                await asyncio.sleep(retry_delay(backoff, e))

@@ -63,6 +63,84 @@ class Backoff:
         return d
 
 
+def retry_delay(backoff: Backoff, e: grpc.RpcError) -> float:
+    """Seconds to wait before retrying a call that failed with ``e``; raises ``e`` as a
+    TetflowError when it is not retried (not UNAVAILABLE, or the backoff budget is spent).
+    Shared by the synchronous and the asyncio client, which differ only in how they sleep."""
+    if e.code() in RETRY_CODES:
+        d = backoff.next_delay()
+        if d is not None:
+            return d
+    raise errors.from_rpc_error(e) from None
+
+
+class WatchState:
+    """The watch/resume logic of ``events()``, without I/O, shared by both clients: which
+    request (re)opens the stream, which events are new, when a closed stream means the job is
+    over, and how long to wait before resuming."""
+
+    def __init__(self, job_id: str, after_sequence: int, retry_seconds: float):
+        self.job_id, self.last, self.retry_seconds = job_id, after_sequence, retry_seconds
+        self.backoff = Backoff(retry_seconds)
+
+    def request(self, pb2):
+        return pb2.WatchJobRequest(job_id=self.job_id, after_sequence=self.last)
+
+    def accept(self, e) -> Optional[Event]:
+        """The Event to hand out for message ``e``, or None when it was already handed out."""
+        if e.sequence <= self.last:
+            return None  # never hand out an event twice
+        self.last = e.sequence
+        self.backoff.reset()
+        self.backoff.deadline = time.monotonic() + self.retry_seconds
+        return Event.from_proto(e)
+
+    def finished(self, info: JobInfo) -> bool:
+        """After a stream ended without a terminal event: True when there is nothing left."""
+        return info.done and info.last_sequence <= self.last
+
+    def failed(self, e: grpc.RpcError) -> None:
+        """A stream broke with ``e``: raises unless it is worth resuming."""
+        if e.code() not in RETRY_CODES:
+            raise errors.from_rpc_error(e) from None
+
+    def resume_delay(self) -> float:
+        """Seconds to wait before resuming; raises Unavailable when the budget is spent."""
+        d = self.backoff.next_delay()
+        if d is None:
+            raise errors.Unavailable("lost the watch of job %s and could not resume within "
+                                     "%.0f s" % (self.job_id, self.retry_seconds),
+                                     grpc.StatusCode.UNAVAILABLE)
+        return d
+
+
+def submit_header(pb2, mesh, *, name: str, format: Optional[str], request_id: Optional[str],
+                  options: Optional[dict], engine_options: dict):
+    """(kind, value, SubmitHeader) for ``mesh``, as both clients' ``submit`` send it."""
+    kind, value = meshdata.coerce(mesh)
+    opts = {k: convert.option_text(v) for k, v in dict(options or {}, **engine_options).items()}
+    header = pb2.SubmitHeader(request_id=request_id or uuid.uuid4().hex, options=opts, name=name)
+    if kind == "path":
+        header.encoding = pb2.MESH_ENCODING_FILE
+        header.file_name = os.path.basename(value)
+        header.format = format or ""
+        header.expected_bytes = os.path.getsize(value)
+        if not name:
+            header.name = os.path.basename(value)
+    else:
+        header.encoding = pb2.MESH_ENCODING_ARRAYS
+        header.expected_bytes = value.points.size * 8 + value.tets.size * 4 + value.labels.size * 4
+    return kind, value, header
+
+
+def submit_requests(pb2, header, kind, value):
+    """The SubmitJob request stream: the header, then the mesh in chunks."""
+    yield pb2.SubmitJobRequest(header=header)
+    chunks = file_chunks(pb2, value) if kind == "path" else arrays_chunks(pb2, value)
+    for c in chunks:
+        yield pb2.SubmitJobRequest(chunk=c)
+
+
 def arrays_chunks(pb2, m: meshdata.MeshArrays, chunk_bytes: int = CHUNK_BYTES):
     """MeshChunk messages of about ``chunk_bytes`` each; arrays are split anywhere."""
     coords = m.points.reshape(-1)
@@ -128,12 +206,7 @@ class Client:
             try:
                 return method(request, timeout=timeout or self.timeout, metadata=self._metadata)
             except grpc.RpcError as e:
-                if e.code() in RETRY_CODES:
-                    d = backoff.next_delay()
-                    if d is not None:
-                        time.sleep(d)
-                        continue
-                raise errors.from_rpc_error(e) from None
+                time.sleep(retry_delay(backoff, e))
 
     # -- server
     def server_info(self):
@@ -147,13 +220,6 @@ class Client:
                      min=o.min, max=o.max, choices=list(o.choices), doc=o.doc) for o in r.options]
 
     # -- jobs
-    def _submit_requests(self, header, kind, value):
-        yield self.pb2.SubmitJobRequest(header=header)
-        chunks = (file_chunks(self.pb2, value) if kind == "path"
-                  else arrays_chunks(self.pb2, value))
-        for c in chunks:
-            yield self.pb2.SubmitJobRequest(chunk=c)
-
     def submit(self, mesh, *, name: str = "", format: Optional[str] = None,
                request_id: Optional[str] = None, options: Optional[dict] = None,
                **engine_options) -> "Job":
@@ -163,33 +229,17 @@ class Client:
         in ``options``; the server validates them. Retried on UNAVAILABLE with one request id,
         so a retry never makes a second job.
         """
-        kind, value = meshdata.coerce(mesh)
-        opts = {k: convert.option_text(v) for k, v in dict(options or {}, **engine_options).items()}
-        header = self.pb2.SubmitHeader(request_id=request_id or uuid.uuid4().hex, options=opts,
-                                       name=name)
-        if kind == "path":
-            header.encoding = self.pb2.MESH_ENCODING_FILE
-            header.file_name = os.path.basename(value)
-            header.format = format or ""
-            header.expected_bytes = os.path.getsize(value)
-            if not name:
-                header.name = os.path.basename(value)
-        else:
-            header.encoding = self.pb2.MESH_ENCODING_ARRAYS
-            header.expected_bytes = value.points.size * 8 + value.tets.size * 4 + value.labels.size * 4
+        kind, value, header = submit_header(self.pb2, mesh, name=name, format=format,
+                                            request_id=request_id, options=options,
+                                            engine_options=engine_options)
         backoff = Backoff(self.retry_seconds)
         while True:
             try:
-                job = self.stub.SubmitJob(self._submit_requests(header, kind, value),
+                job = self.stub.SubmitJob(submit_requests(self.pb2, header, kind, value),
                                           timeout=None, metadata=self._metadata)
                 return Job(self, job.job_id, JobInfo.from_proto(job))
             except grpc.RpcError as e:
-                if e.code() in RETRY_CODES:
-                    d = backoff.next_delay()
-                    if d is not None:
-                        time.sleep(d)
-                        continue
-                raise errors.from_rpc_error(e) from None
+                time.sleep(retry_delay(backoff, e))
 
     def job(self, job_id: str) -> "Job":
         return Job(self, job_id)
@@ -219,39 +269,26 @@ class Client:
     def events(self, job_id: str, after_sequence: int = 0) -> Iterator[Event]:
         """Every event of the job with sequence > after_sequence, then live ones, until the job
         is terminal. Reconnects (from the last sequence seen) when the server goes away."""
-        last = after_sequence
-        backoff = Backoff(self.retry_seconds)
+        w = WatchState(job_id, after_sequence, self.retry_seconds)
         while True:
             try:
-                stream = self.stub.WatchJob(self.pb2.WatchJobRequest(job_id=job_id,
-                                                                     after_sequence=last),
-                                            metadata=self._metadata)
+                stream = self.stub.WatchJob(w.request(self.pb2), metadata=self._metadata)
                 try:
                     for e in stream:
-                        if e.sequence <= last:
-                            continue  # never hand out an event twice
-                        last = e.sequence
-                        backoff.reset()
-                        backoff.deadline = time.monotonic() + self.retry_seconds
-                        ev = Event.from_proto(e)
+                        ev = w.accept(e)
+                        if ev is None:
+                            continue
                         yield ev
                         if ev.terminal:
                             return
                 finally:
                     stream.cancel()  # the caller stopped early (or we are done): free the call
                 # The stream ended without a terminal event (server shutting down): resume.
-                info = self.get(job_id)
-                if info.done and info.last_sequence <= last:
+                if w.finished(self.get(job_id)):
                     return
             except grpc.RpcError as e:
-                if e.code() not in RETRY_CODES:
-                    raise errors.from_rpc_error(e) from None
-            d = backoff.next_delay()
-            if d is None:
-                raise errors.Unavailable("lost the watch of job %s and could not resume within "
-                                         "%.0f s" % (job_id, self.retry_seconds),
-                                         grpc.StatusCode.UNAVAILABLE)
-            time.sleep(d)
+                w.failed(e)
+            time.sleep(w.resume_delay())
 
     def fetch(self, job_id: str, *, encoding: str = "arrays", format: str = "", binary=False,
               gzip=False):
@@ -279,12 +316,7 @@ class Client:
                             data.append(c.file_data)
                 break
             except grpc.RpcError as e:
-                if e.code() in RETRY_CODES:
-                    d = backoff.next_delay()
-                    if d is not None:
-                        time.sleep(d)
-                        continue
-                raise errors.from_rpc_error(e) from None
+                time.sleep(retry_delay(backoff, e))
         if encoding == "file":
             return header, b"".join(data)
         cat = lambda parts, dt: np.concatenate(parts) if parts else np.zeros(0, dt)
