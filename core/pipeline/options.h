@@ -32,7 +32,8 @@ struct ImproveOptions {
   int curve_regularization_iterations = 3;
   double curve_regularization_step = 0.25;
   bool patch_fairing = false;            // eq. (14), AMCF: off by default, see the option's doc
-  int patch_fairing_iterations = 2;
+  bool staircase_detection = true;       // patch fairing turns itself on for voxel-staircase input
+  int patch_fairing_iterations = 1;
   double patch_fairing_step = 0.1;
   bool patch_regularization = true;      // eqs. (15)-(16)
   int patch_regularization_iterations = 3;

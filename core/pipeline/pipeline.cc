@@ -15,6 +15,7 @@
 #include "core/geometry/move_guard.h"
 #include "core/geometry/steps.h"
 #include "core/interfaces/interface_structure.h"
+#include "core/interfaces/staircase.h"
 #include "core/mesh/adjacency.h"
 #include "core/quality/tet_quality.h"
 #include "core/topology/topology.h"
@@ -195,7 +196,18 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     if (on_step) on_step(r);
   };
 
-  report("input", 0, 0, nullptr);
+  // Staircase input (a labeled voxel grid split into tets) gets patch fairing even when it is off.
+  StepOutcome input_outcome;
+  bool patch_fairing = options.patch_fairing;
+  if (!surface_only) {
+    const StaircaseMeasure stair = MeasureStaircase(mesh.points, ctx.iface);
+    input_outcome.counters["interface_patch_edges"] = stair.patch_edges;
+    input_outcome.counters["interface_folded_edges"] = stair.folded_edges;
+    const bool staircase = options.staircase_detection && stair.fraction() >= kStaircaseFraction;
+    input_outcome.counters["staircase_input"] = staircase;
+    patch_fairing = patch_fairing || staircase;
+  }
+  report("input", 0, 0, &input_outcome);
 
   // Runs one geometric step; reverts it when it would take a label's volume past the budget.
   auto run_step = [&](const std::string& name, int iteration, const std::function<StepOutcome()>& fn) -> bool {
@@ -240,7 +252,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
         return CurveRegularization(ctx, options.curve_regularization_iterations,
                                    options.curve_regularization_step, options.local_h);
       });
-    if (ok && options.patch_fairing && options.patch_fairing_iterations > 0)
+    if (ok && patch_fairing && options.patch_fairing_iterations > 0)
       ok = run_step("patch_fairing", it, [&] {
         return PatchFairing(ctx, options.patch_fairing_iterations, options.patch_fairing_step);
       });

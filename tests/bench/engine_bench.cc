@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "core/interfaces/interface_structure.h"
+#include "core/interfaces/staircase.h"
 #include "core/io/mesh_io.h"
 #include "core/quality/tet_quality.h"
 #include <algorithm>
@@ -18,6 +19,7 @@ int main(int argc, char** argv) {
   std::string out_dir;
   bool json = false;
   int dump_worst = 0;
+  bool staircase = false;  // print the staircase measure of each input for several fold angles
   std::vector<std::string> files;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
@@ -28,6 +30,7 @@ int main(int argc, char** argv) {
       if (name == "out") { out_dir = value; continue; }
       if (name == "json") { json = true; continue; }
       if (name == "dump-worst") { dump_worst = std::stoi(value); continue; }
+      if (name == "staircase") { staircase = true; continue; }
       if (auto s = SetOption(options, name, value); !s.ok()) {
         std::fprintf(stderr, "engine_bench: %s\n", std::string(s.message()).c_str());
         return 2;
@@ -48,6 +51,15 @@ int main(int argc, char** argv) {
     const double read_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("== %s  (%zu vertices, %zu tets, %zu triangles; read %.2fs)\n", f.c_str(),
                 mesh->points.size(), mesh->tets.size(), mesh->triangles.size(), read_s);
+    if (staircase && !mesh->tets.empty()) {
+      auto nb = BuildTetNeighbors(*mesh);
+      auto iface = BuildInterfaceStructure(*mesh, *nb, options.feature_angle);
+      std::printf("   staircase: folded patch edges");
+      for (double a : {30.0, 45.0, 60.0, 75.0, 85.0})
+        std::printf("  >%g deg %.4f", a, MeasureStaircase(mesh->points, *iface, a).fraction());
+      std::printf("\n");
+      continue;
+    }
     std::map<std::string, double> per_step;
     auto r = Improve(*mesh, options, [&](const StepReport& s) {
       per_step[s.step] += s.step_seconds;

@@ -5,6 +5,9 @@
 #include <cmath>
 #include <random>
 
+#include "core/geometry/original_interface.h"
+#include "core/interfaces/interface_structure.h"
+#include "core/mesh/example_meshes.h"
 #include "core/mesh/orientation.h"
 #include "core/pipeline/options.h"
 #include "core/pipeline/pipeline.h"
@@ -85,6 +88,85 @@ TEST(Improve, FairsAStaircaseBallAndKeepsItsVolume) {
   EXPECT_LE(last.max_volume_drift, 1e-3);
   EXPECT_LE(last.max_interface_distance, 0.6);
   EXPECT_EQ(r->final.inverted, 0);
+}
+
+// Interface triangles of a tet mesh per label pair (lo * 1000 + hi), for the distance check.
+std::map<int, std::vector<Tri>> InterfaceByPair(const SegmentedMesh& m) {
+  auto nb = BuildTetNeighbors(m);
+  auto s = BuildInterfaceStructure(m, *nb, 70);
+  std::map<int, std::vector<Tri>> out;
+  for (size_t t = 0; t < s->triangles.size(); ++t)
+    out[s->triangle_labels[t][0] * 1000 + s->triangle_labels[t][1]].push_back(s->triangles[t]);
+  return out;
+}
+
+// Largest distance from points sampled on the triangles `a` (vertices, edge midpoints, centroids)
+// to the triangles `b` (brute force: small meshes only).
+double OneSidedDistance(const std::vector<Vec3>& pa, const std::vector<Tri>& a, const std::vector<Vec3>& pb,
+                        const std::vector<Tri>& b) {
+  double worst = 0;
+  for (const Tri& t : a) {
+    const Vec3 &x = pa[t[0]], &y = pa[t[1]], &z = pa[t[2]];
+    for (const Vec3& s : {x, y, z, Vec3(0.5 * (x + y)), Vec3(0.5 * (y + z)), Vec3(0.5 * (z + x)), Vec3((x + y + z) / 3)}) {
+      double d = 1e300;
+      for (const Tri& u : b) d = std::min(d, (ClosestPointOnTriangle(s, pb[u[0]], pb[u[1]], pb[u[2]]) - s).squaredNorm());
+      worst = std::max(worst, d);
+    }
+  }
+  return std::sqrt(worst);
+}
+
+TEST(Improve, DetectsAVoxelStaircaseAndFairsItWithDefaultOptions) {
+  PhantomOptions po;
+  po.n = 10;
+  po.jitter = 0.15;
+  SegmentedMesh m = MakeVoxelPhantom(po);
+  const SegmentedMesh input = m;
+  std::map<int32_t, double> v0;
+  for (size_t t = 0; t < m.tets.size(); ++t) v0[m.labels[t]] += TetVolume(m, t);
+  StepReport first, last;
+  bool faired = false;
+  auto r = Improve(m, ImproveOptions(), [&](const StepReport& s) {
+    if (s.step == "input") first = s;
+    faired |= s.step == "patch_fairing";
+    last = s;
+  });
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(first.counters["staircase_input"], 1);
+  EXPECT_TRUE(faired);
+  // Visible work: the interface area drops by 5 % or more.
+  EXPECT_LT(r->final.interface_area, 0.95 * r->initial.interface_area);
+  // Every label keeps its volume within 0.1 %.
+  std::map<int32_t, double> v1;
+  for (size_t t = 0; t < m.tets.size(); ++t) v1[m.labels[t]] += TetVolume(m, t);
+  for (auto [l, v] : v0) EXPECT_NEAR(v1[l] / v, 1.0, 1e-3) << "label " << l;
+  EXPECT_EQ(r->final.inverted, 0);
+  // The interfaces stay within 0.6 h, both ways, per label pair (h: the input mean edge length).
+  const auto before = InterfaceByPair(input), after = InterfaceByPair(m);
+  ASSERT_EQ(before.size(), after.size());
+  const double h = r->initial.edge_length_mean;
+  for (const auto& [pair, tris] : before) {
+    ASSERT_TRUE(after.count(pair)) << pair;
+    EXPECT_LE(OneSidedDistance(input.points, tris, m.points, after.at(pair)), 0.6 * h) << pair;
+    EXPECT_LE(OneSidedDistance(m.points, after.at(pair), input.points, tris), 0.6 * h) << pair;
+  }
+}
+
+TEST(Improve, SmoothInterfacesAreNotTakenForAStaircase) {
+  // A flat, jittered interface (x = 4) between two labels in a cube: no fold inside a patch (the
+  // cube edges are curves; on a cube of 5 the short edge runs would not be).
+  SegmentedMesh m = Jittered(8, [](int i, int, int) { return i < 4 ? 1 : 2; }, 3);
+  ImproveOptions o;
+  o.outer_iterations = 1;
+  o.topology = false;
+  StepReport first;
+  bool faired = false;
+  ASSERT_TRUE(Improve(m, o, [&](const StepReport& s) {
+                if (s.step == "input") first = s;
+                faired |= s.step == "patch_fairing";
+              }).ok());
+  EXPECT_EQ(first.counters["staircase_input"], 0);
+  EXPECT_FALSE(faired);
 }
 
 TEST(Improve, SameResultWhateverTheThreadCount) {
