@@ -1,6 +1,7 @@
 #include "core/mesh/adjacency.h"
 
 #include <algorithm>
+#include <memory>
 
 #include "absl/strings/str_format.h"
 
@@ -113,7 +114,9 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
     largest_round = std::max(largest_round, total);
   }
   round_first.push_back(nparts);
-  std::vector<FaceRecord> rec(static_cast<size_t>(largest_round));
+  // Not zero-filled: every record of a round is written by its scatter before it is read, and
+  // the pages are first touched by the (parallel) scatter instead of a serial fill.
+  std::unique_ptr<FaceRecord[]> rec(new FaceRecord[static_cast<size_t>(largest_round)]);
   std::vector<int64_t> part_begin(nparts + 1, 0);  // within the round's buffer
   TetNeighbors nb(nt, {kNoTet, kNoTet, kNoTet, kNoTet});
   std::vector<BadFace> bad(nparts);
@@ -161,7 +164,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
     std::vector<int64_t> start(span + 1);
 #pragma omp for schedule(dynamic, 1)
     for (int64_t p = p0; p < p1; ++p) {
-      const FaceRecord* in = rec.data() + part_begin[p];
+      const FaceRecord* in = rec.get() + part_begin[p];
       const int64_t n = part_begin[p + 1] - part_begin[p];
       if (n == 0) continue;
       const int32_t base = static_cast<int32_t>(p << shift);
@@ -211,7 +214,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
     }
   }
   }  // rounds
-  std::vector<FaceRecord>().swap(rec);
+  rec.reset();
   for (const BadFace& b : bad) {
     if (b.a < 0) continue;
     const std::vector<int32_t>& tets = b.tets;
