@@ -25,6 +25,7 @@ const char* OpName(Op op) {
     case Op::kBoundaryEdgeRemoval: return "boundary_edge_removal";
     case Op::kInterfaceSliverRemoval: return "interface_sliver_removal";
     case Op::kBoundarySliverRemoval: return "boundary_sliver_removal";
+    case Op::kMultiFaceRemoval: return "multi_face_removal";
   }
   return "?";
 }

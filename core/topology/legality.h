@@ -33,6 +33,7 @@ enum class Op : uint8_t {
   kBoundaryEdgeRemoval,    // exterior boundary edge, ring of >= 3 tets
   kInterfaceSliverRemoval, // interface edge removal where one half is a single flat tet
   kBoundarySliverRemoval,  // a flat tet with two coplanar exterior faces deleted
+  kMultiFaceRemoval,       // faces sandwiched between two vertices removed (Shewchuk)
 };
 const char* OpName(Op op);
 
@@ -79,6 +80,7 @@ struct FlipContext {
   double cos_thin_wedge = 1.0;
   double thin_wedge_gap = 0.0;
   bool edge_removal = true;    // rings of >= 5 (interior) / >= 3 (exterior) tets
+  bool multi_face_removal = true;
   bool interface_flips = true; // operations that replace interface or exterior triangles
   double surface_threshold = 1.0;  // ... and only for tets whose measure is below this
   const VolumeBudget* budget = nullptr;

@@ -14,6 +14,14 @@ namespace tetflow::topology {
 // tets' labels differ) and at the exterior boundary.
 bool EvalFlip23(const FlipContext& ctx, int32_t t, int face, Candidate* c);
 
+// Shewchuk's multi-face removal (multi_face_removal.cc), the inverse of edge removal: the
+// faces sandwiched between the apexes a (of t) and b (across `face`) -- triangles whose tets
+// with a and with b both exist, in t's label -- grown from `face` (at most kMaxOld / 2), and
+// the subset containing `face` whose removal is best chosen by dynamic programming over that
+// tree: 2k tets become the k + 2 tets (x, y, a, b) around the new edge a-b. False when the
+// best subset is `face` alone (that is the 2-3 flip).
+bool EvalMultiFaceRemoval(const FlipContext& ctx, int32_t t, int face, Candidate* c);
+
 // 3-2 flip of an interior edge of valence 3 inside one label (flip32.cc).
 bool EvalFlip32(const FlipContext& ctx, const EdgeRing& ring, Candidate* c);
 

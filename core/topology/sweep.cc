@@ -25,6 +25,7 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best) {
   };
   c.uncovered_become_exterior = false;
   for (int f = 0; f < 4; ++f) consider(EvalFlip23(ctx, t, f, &c));
+  for (int f = 0; f < 4; ++f) consider(EvalMultiFaceRemoval(ctx, t, f, &c));
   EdgeRing ring;
   for (const auto& e : kTetEdges) {
     if (!WalkEdgeRing(m, t, e[0], e[1], &ring)) continue;
@@ -56,7 +57,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   Candidate best;
   for (Op op : {Op::kFlip23, Op::kFlip32, Op::kFlip44, Op::kFlip22, Op::kEdgeRemoval,
                 Op::kInterfaceEdgeRemoval, Op::kBoundaryEdgeRemoval, Op::kInterfaceSliverRemoval,
-                Op::kBoundarySliverRemoval})
+                Op::kBoundarySliverRemoval, Op::kMultiFaceRemoval})
     counters[OpName(op)] += 0;
   counters["passes"] = 0;
   // Every operation a tet can take part in removes one of its faces or edges, so it involves

@@ -1,5 +1,6 @@
 #include "core/topology/topology.h"
 
+#include <chrono>
 #include <cmath>
 
 #include "absl/strings/str_format.h"
@@ -47,10 +48,18 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
 
   TopologyReport report;
   report.counters["tets_before"] = static_cast<int64_t>(mesh.tets.size());
+  using Clock = std::chrono::steady_clock;
+  auto ms = [](Clock::time_point a) {
+    return static_cast<int64_t>(
+        std::chrono::duration<double, std::milli>(Clock::now() - a).count());
+  };
+  auto t0 = Clock::now();
   auto built = topology::MutableMesh::Build(
       mesh, options.dihedral_measure ? topology::FlipMeasure::kQDihedral : topology::FlipMeasure::kQ);
   if (!built.ok()) return built.status();
   topology::MutableMesh& m = *built;
+  report.counters["ms_build"] = ms(t0);
+  t0 = Clock::now();
 
   topology::FlipContext ctx;
   ctx.iface = &iface;
@@ -58,6 +67,7 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   ctx.cos_thin_wedge = std::cos(options.thin_wedge_angle_deg * M_PI / 180.0);
   ctx.thin_wedge_gap = options.thin_wedge_gap;
   ctx.edge_removal = options.edge_removal;
+  ctx.multi_face_removal = options.multi_face_removal;
   ctx.interface_flips = options.interface_flips;
   ctx.surface_threshold = options.surface_threshold;
   topology::VolumeBudget budget;
@@ -68,8 +78,11 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   so.passes = options.passes;
   so.worst_first = options.worst_first;
   absl::Status s = topology::RunSweeps(m, ctx, budget, so, cancelled, report.counters);
+  report.counters["ms_sweeps"] = ms(t0);
+  t0 = Clock::now();
   // Whatever happened, the mesh written back is valid: every applied flip was complete.
   m.Compact(mesh);
+  report.counters["ms_compact"] = ms(t0);
   report.counters["tets_after"] = static_cast<int64_t>(mesh.tets.size());
   for (int32_t l : mesh.labels)
     if (!report.volume_change.count(l)) report.volume_change[l] = budget.net_change(l);

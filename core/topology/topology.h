@@ -32,6 +32,7 @@ struct TopologyOptions {
   // (0: off, coplanar only).
   double thin_wedge_angle_deg = 30.0;
   double thin_wedge_gap = 0.1;
+  bool multi_face_removal = true;  // Shewchuk's multi-face removal (inverse of edge removal)
   bool edge_removal = true;        // rings of >= 5 tets (interior) / >= 3 (exterior boundary)
   bool interface_flips = true;     // operations that replace interface or exterior triangles:
                                    // interface edge removal (Fig. 6), 2-2, boundary edge removal
@@ -47,9 +48,10 @@ struct TopologyReport {
   // Operations done: "flip23", "flip32", "flip44", "flip22", "edge_removal",
   // "interface_edge_removal", "boundary_edge_removal", "interface_sliver_removal" (a flat tet
   // between two coplanar interface triangles given to the other label), "boundary_sliver_removal"
-  // (a flat tet with two coplanar exterior faces deleted); "attempts" (bad tets examined),
+  // (a flat tet with two coplanar exterior faces deleted), "multi_face_removal"; "attempts" (bad tets examined),
   // "skipped" (bad tets not re-examined: nothing changed at their vertices since they were
-  // examined in vain), "passes" (sweeps run), "tets_before", "tets_after".
+  // examined in vain), "passes" (sweeps run), "tets_before", "tets_after"; "ms_build", "ms_sweeps",
+  // "ms_compact": milliseconds spent building the adjacency, in the sweeps, writing back.
   std::map<std::string, int64_t> counters;
   // Net volume change per label (new - input), from the operations that moved an interface.
   std::map<int32_t, double> volume_change;

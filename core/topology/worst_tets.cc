@@ -29,6 +29,7 @@ absl::StatusOr<std::string> DescribeWorstTets(const SegmentedMesh& mesh,
   ctx.cos_thin_wedge = std::cos(options.thin_wedge_angle_deg * M_PI / 180.0);
   ctx.thin_wedge_gap = options.thin_wedge_gap;
   ctx.edge_removal = options.edge_removal;
+  ctx.multi_face_removal = options.multi_face_removal;
   ctx.interface_flips = options.interface_flips;
   ctx.surface_threshold = options.surface_threshold;
   VolumeBudget budget;
