@@ -14,7 +14,9 @@
 
 namespace tetflow::io {
 
-enum class ValueType { kInt8, kUInt8, kInt16, kUInt16, kInt32, kUInt32, kInt64, kUInt64, kFloat32, kFloat64 };
+enum class ValueType {
+  kInt8, kUInt8, kInt16, kUInt16, kInt32, kUInt32, kInt64, kUInt64, kFloat32, kFloat64
+};
 
 inline size_t ValueSize(ValueType t) {
   switch (t) {

@@ -75,17 +75,19 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
   const int64_t nchunks = std::max<int64_t>(1, (nt + kChunkTets - 1) / kChunkTets);
   // counts[k * nparts + p]: faces of chunk k in partition p; then the chunk's write position.
   std::vector<int64_t> counts(nchunks * nparts, 0);
-  int64_t bad_index = -1;
-#pragma omp parallel for schedule(dynamic, 1) reduction(max : bad_index)
+  int64_t bad_index = nt;  // the first tet with an index out of range
+#pragma omp parallel for schedule(dynamic, 1) reduction(min : bad_index)
   for (int64_t k = 0; k < nchunks; ++k) {
     int64_t* c = counts.data() + k * nparts;
     const int64_t end = std::min(nt, (k + 1) * kChunkTets);
     for (int64_t t = k * kChunkTets; t < end; ++t) {
       const Tet& v = mesh.tets[t];
-      const uint32_t lo = static_cast<uint32_t>(std::min(std::min(v[0], v[1]), std::min(v[2], v[3])));
-      const uint32_t hi = static_cast<uint32_t>(std::max(std::max(v[0], v[1]), std::max(v[2], v[3])));
+      const uint32_t lo =
+          static_cast<uint32_t>(std::min(std::min(v[0], v[1]), std::min(v[2], v[3])));
+      const uint32_t hi =
+          static_cast<uint32_t>(std::max(std::max(v[0], v[1]), std::max(v[2], v[3])));
       if (hi >= static_cast<uint64_t>(nv) || lo >= static_cast<uint64_t>(nv)) {
-        bad_index = std::max(bad_index, t);
+        bad_index = std::min(bad_index, t);
         continue;
       }
       FaceRecord f[4];
@@ -93,7 +95,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
       for (int i = 0; i < 4; ++i) ++c[f[i].a >> shift];
     }
   }
-  if (bad_index >= 0)
+  if (bad_index < nt)
     return absl::InvalidArgumentError(absl::StrFormat(
         "tet %d has a vertex index out of range 1..%d", bad_index + 1, nv));
   // Rounds of consecutive partitions holding at most kRoundFaces faces (or one partition):
@@ -123,102 +125,105 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
   int64_t first_duplicate = nt;
   const int64_t span = int64_t{1} << shift;
   for (size_t r = 0; r + 1 < round_first.size(); ++r) {
-  const int64_t p0 = round_first[r], p1 = round_first[r + 1];
-  // Write positions: chunk k's faces of partition p follow those of chunks < k.
-  {
-    int64_t pos = 0;
-    for (int64_t p = p0; p < p1; ++p) {
-      part_begin[p] = pos;
-      for (int64_t k = 0; k < nchunks; ++k) {
-        const int64_t n = counts[k * nparts + p];
-        counts[k * nparts + p] = pos;
-        pos += n;
+    const int64_t p0 = round_first[r], p1 = round_first[r + 1];
+    // Write positions: chunk k's faces of partition p follow those of chunks < k.
+    {
+      int64_t pos = 0;
+      for (int64_t p = p0; p < p1; ++p) {
+        part_begin[p] = pos;
+        for (int64_t k = 0; k < nchunks; ++k) {
+          const int64_t n = counts[k * nparts + p];
+          counts[k * nparts + p] = pos;
+          pos += n;
+        }
       }
+      part_begin[p1] = pos;
     }
-    part_begin[p1] = pos;
-  }
 #pragma omp parallel for schedule(dynamic, 1)
-  for (int64_t k = 0; k < nchunks; ++k) {
-    int64_t* w = counts.data() + k * nparts;
-    const int64_t end = std::min(nt, (k + 1) * kChunkTets);
-    for (int64_t t = k * kChunkTets; t < end; ++t) {
-      const Tet& v = mesh.tets[t];
-      // A tet's faces have as smallest vertex its smallest or its second smallest.
-      const int32_t lo01 = std::min(v[0], v[1]), hi01 = std::max(v[0], v[1]);
-      const int32_t lo23 = std::min(v[2], v[3]), hi23 = std::max(v[2], v[3]);
-      const int32_t s0 = std::min(lo01, lo23);
-      const int32_t s1 = std::min(std::max(lo01, lo23), std::min(hi01, hi23));
-      const int64_t q0 = s0 >> shift, q1 = s1 >> shift;
-      if ((q0 < p0 || q0 >= p1) && (q1 < p0 || q1 >= p1)) continue;
-      FaceRecord f[4];
-      TetFaces(v, static_cast<uint32_t>(t), f);
-      for (int i = 0; i < 4; ++i) {
-        const int64_t q = f[i].a >> shift;
-        if (q >= p0 && q < p1) rec[w[q]++] = f[i];
+    for (int64_t k = 0; k < nchunks; ++k) {
+      int64_t* w = counts.data() + k * nparts;
+      const int64_t end = std::min(nt, (k + 1) * kChunkTets);
+      for (int64_t t = k * kChunkTets; t < end; ++t) {
+        const Tet& v = mesh.tets[t];
+        // A tet's faces have as smallest vertex its smallest or its second smallest.
+        const int32_t lo01 = std::min(v[0], v[1]), hi01 = std::max(v[0], v[1]);
+        const int32_t lo23 = std::min(v[2], v[3]), hi23 = std::max(v[2], v[3]);
+        const int32_t s0 = std::min(lo01, lo23);
+        const int32_t s1 = std::min(std::max(lo01, lo23), std::min(hi01, hi23));
+        const int64_t q0 = s0 >> shift, q1 = s1 >> shift;
+        if ((q0 < p0 || q0 >= p1) && (q1 < p0 || q1 >= p1)) continue;
+        FaceRecord f[4];
+        TetFaces(v, static_cast<uint32_t>(t), f);
+        for (int i = 0; i < 4; ++i) {
+          const int64_t q = f[i].a >> shift;
+          if (q >= p0 && q < p1) rec[w[q]++] = f[i];
+        }
       }
     }
-  }
 #pragma omp parallel
-  {
-    std::vector<FaceRecord> buf;
-    std::vector<int64_t> start(span + 1);
+    {
+      std::vector<FaceRecord> buf;
+      std::vector<int64_t> start(span + 1);
 #pragma omp for schedule(dynamic, 1)
-    for (int64_t p = p0; p < p1; ++p) {
-      const FaceRecord* in = rec.get() + part_begin[p];
-      const int64_t n = part_begin[p + 1] - part_begin[p];
-      if (n == 0) continue;
-      const int32_t base = static_cast<int32_t>(p << shift);
-      // Counting sort by a (stable: ids stay increasing within a bucket).
-      std::fill(start.begin(), start.end(), 0);
-      for (int64_t i = 0; i < n; ++i) ++start[in[i].a - base + 1];
-      for (int64_t i = 0; i < span; ++i) start[i + 1] += start[i];
-      buf.resize(n);
-      for (int64_t i = 0; i < n; ++i) buf[start[in[i].a - base]++] = in[i];
-      // start[i] is now the end of bucket i.
-      int64_t lo = 0;
-      for (int64_t i = 0; i < span && lo < n; ++i) {
-        const int64_t hi = start[i];
-        FaceRecord* bucket = buf.data() + lo;
-        const int64_t m = hi - lo;
-        lo = hi;
-        if (m < 2) continue;
-        // Stable insertion sort by (b, c): small buckets (a vertex's faces where it is the
-        // smallest, about a dozen).
-        for (int64_t x = 1; x < m; ++x) {
-          const FaceRecord r = bucket[x];
-          int64_t y = x;
-          while (y > 0 && (bucket[y - 1].b > r.b || (bucket[y - 1].b == r.b && bucket[y - 1].c > r.c))) {
-            bucket[y] = bucket[y - 1];
-            --y;
+      for (int64_t p = p0; p < p1; ++p) {
+        const FaceRecord* in = rec.get() + part_begin[p];
+        const int64_t n = part_begin[p + 1] - part_begin[p];
+        if (n == 0) continue;
+        const int32_t base = static_cast<int32_t>(p << shift);
+        // Counting sort by a (stable: ids stay increasing within a bucket).
+        std::fill(start.begin(), start.end(), 0);
+        for (int64_t i = 0; i < n; ++i) ++start[in[i].a - base + 1];
+        for (int64_t i = 0; i < span; ++i) start[i + 1] += start[i];
+        buf.resize(n);
+        for (int64_t i = 0; i < n; ++i) buf[start[in[i].a - base]++] = in[i];
+        // start[i] is now the end of bucket i.
+        int64_t lo = 0;
+        for (int64_t i = 0; i < span && lo < n; ++i) {
+          const int64_t hi = start[i];
+          FaceRecord* bucket = buf.data() + lo;
+          const int64_t m = hi - lo;
+          lo = hi;
+          if (m < 2) continue;
+          // Stable insertion sort by (b, c): small buckets (a vertex's faces where it is the
+          // smallest, about a dozen).
+          for (int64_t x = 1; x < m; ++x) {
+            const FaceRecord r = bucket[x];
+            int64_t y = x;
+            while (y > 0 && (bucket[y - 1].b > r.b ||
+                             (bucket[y - 1].b == r.b && bucket[y - 1].c > r.c))) {
+              bucket[y] = bucket[y - 1];
+              --y;
+            }
+            bucket[y] = r;
           }
-          bucket[y] = r;
-        }
-        for (int64_t x = 0; x < m;) {
-          int64_t y = x + 1;
-          while (y < m && bucket[y].b == bucket[x].b && bucket[y].c == bucket[x].c) ++y;
-          if (y - x == 2) {
-            const uint32_t i0 = bucket[x].id, i1 = bucket[x + 1].id;
-            const int32_t t = static_cast<int32_t>(i0 / 4), u = static_cast<int32_t>(i1 / 4);
-            nb[t][i0 % 4] = u;
-            nb[u][i1 % 4] = t;
-          } else if (y - x > 2 && bad[p].a < 0) {
-            BadFace& b = bad[p];
-            b.a = bucket[x].a;
-            b.b = bucket[x].b;
-            b.c = bucket[x].c;
-            for (int64_t z = x; z < y; ++z) b.tets.push_back(static_cast<int32_t>(bucket[z].id / 4));
+          for (int64_t x = 0; x < m;) {
+            int64_t y = x + 1;
+            while (y < m && bucket[y].b == bucket[x].b && bucket[y].c == bucket[x].c) ++y;
+            if (y - x == 2) {
+              const uint32_t i0 = bucket[x].id, i1 = bucket[x + 1].id;
+              const int32_t t = static_cast<int32_t>(i0 / 4), u = static_cast<int32_t>(i1 / 4);
+              nb[t][i0 % 4] = u;
+              nb[u][i1 % 4] = t;
+            } else if (y - x > 2 && bad[p].a < 0) {
+              BadFace& b = bad[p];
+              b.a = bucket[x].a;
+              b.b = bucket[x].b;
+              b.c = bucket[x].c;
+              for (int64_t z = x; z < y; ++z)
+                b.tets.push_back(static_cast<int32_t>(bucket[z].id / 4));
+            }
+            x = y;
           }
-          x = y;
         }
       }
     }
   }
-  }  // rounds
   rec.reset();
   for (const BadFace& b : bad) {
     if (b.a < 0) continue;
     const std::vector<int32_t>& tets = b.tets;
-    if (error) *error = {FaceMatchError::kFaceSharedBy3, {static_cast<int32_t>(b.a), b.b, b.c}, tets};
+    if (error)
+      *error = {FaceMatchError::kFaceSharedBy3, {static_cast<int32_t>(b.a), b.b, b.c}, tets};
     return absl::InvalidArgumentError(absl::StrFormat(
         "face (%d %d %d) is shared by %d tets (tets %d and %d and %d%s); a conforming mesh "
         "has at most two tets on a face",

@@ -81,7 +81,8 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
       else ++degenerate;
     }
   }
-  if (first_bad < nt) return absl::InvalidArgumentError(tet_problem(static_cast<size_t>(first_bad)));
+  if (first_bad < nt)
+    return absl::InvalidArgumentError(tet_problem(static_cast<size_t>(first_bad)));
   r.reoriented = static_cast<size_t>(reoriented);
   r.degenerate = static_cast<size_t>(degenerate);
   for (size_t i = 0; i < mesh.triangles.size(); ++i)

@@ -235,12 +235,13 @@ TEST(Adjacency, ReportsTheFaceWithTheSmallestVertexSharedByThreeTets) {
       << nb.status();
 }
 
-TEST(Adjacency, RejectsAVertexIndexOutOfRange) {
-  SegmentedMesh m = testing::RegularTet();
-  m.tets[0][3] = 4;
+TEST(Adjacency, RejectsAVertexIndexOutOfRangeNamingTheFirstTet) {
+  SegmentedMesh m = testing::CubeGrid(2);
+  m.tets[30][1] = -1;
+  m.tets[5][3] = static_cast<int32_t>(m.points.size());
   auto nb = BuildTetNeighbors(m);
   ASSERT_FALSE(nb.ok());
-  EXPECT_NE(std::string(nb.status().message()).find("tet 1 has a vertex index out of range 1..4"),
+  EXPECT_NE(std::string(nb.status().message()).find("tet 6 has a vertex index out of range 1..27"),
             std::string::npos)
       << nb.status();
 }
