@@ -43,7 +43,8 @@ StepOutcome CurveRegularization(GeomContext& ctx, int iterations, double step, b
         //                                (|x_i - x_{i-1}| - h) e e^T (x_i - x_{i-1}) / |.| ].
         const Vec3 g = (b - h) * e * e.dot((x - xp) / b) + (a - h) * e * e.dot((x - xm) / a);
         disp[v] = -step * g;
-        has[v] = 1;
+        // Within 1 % of the target spacing: left where it is (see patch regularization).
+        has[v] = disp[v].norm() > 0.01 * h;
       }
     }
     if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },

@@ -125,13 +125,20 @@ Eigen::Matrix3d MoveProjector(GeomContext& ctx, int32_t v) {
   return Eigen::Matrix3d::Identity();
 }
 
-// Tries to improve vertex v; returns true when it moved. `tq` is updated for its tets.
-bool OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMeasure measure,
+// A move that raises the worst incident measure by less than this, and lowers the energy of
+// eq. (17) around the vertex by less than this fraction, does not wake the vertex's neighbours:
+// they were tried with a star that is practically the same.
+constexpr double kSignificantGain = 1e-3;
+
+// Tries to improve vertex v: 0 when it did not move, 1 when it moved a little, 2 when the move
+// was significant (kSignificantGain). `tq` is updated for its tets.
+int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMeasure measure,
                     std::vector<double>& tq, int64_t* evals) {
   thread_local Star s;
   auto& pts = ctx.mesh->points;
   Gather(ctx, v, tq, s);
-  if (s.size() == 0 || !(s.worst < o.target_quality)) return false;
+  if (s.size() == 0 || !(s.worst < o.target_quality)) return 0;
+  const double worst0 = s.worst, energy0 = s.energy;
   const bool constrained = ctx.iface.vertex_class[v] != VertexClass::kInterior;
   // Local length scale: mean length of the edges at v (each counted once per tet).
   double L = 0;
@@ -166,7 +173,7 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMe
       // several new bad tets), and the energy does not rise.
       const double floor = energy_mode ? s.worst : s.worst + 1e-4 * std::abs(s.worst) + 1e-9;
       if (!Evaluate(s, p, measure, floor, &t)) continue;
-      const bool ok = energy_mode ? (t.energy < s.energy * (1 - 1e-6) && t.worst >= s.worst)
+      const bool ok = energy_mode ? (t.energy < s.energy * (1 - 1e-4) && t.worst >= s.worst)
                                   : (t.bad <= s.bad && t.energy <= s.energy);
       if (ok && constrained && !TrianglesStayClose(ctx, v, p)) continue;
       if (ok) {
@@ -225,9 +232,10 @@ bool OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMe
       if (!try_line(d / dl, r, false, 8)) break;
     }
   }
-  if (moved)
-    for (int k = 0; k < s.size(); ++k) tq[s.tet[k]] = s.q[k];
-  return moved;
+  if (!moved) return 0;
+  for (int k = 0; k < s.size(); ++k) tq[s.tet[k]] = s.q[k];
+  const bool significant = s.worst > worst0 + kSignificantGain || s.energy < energy0 * (1 - kSignificantGain);
+  return significant ? 2 : 1;
 }
 
 TetMeasure MeasureOf(const std::string& name) {
@@ -295,12 +303,14 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
       out.cancelled = true;
       break;
     }
-    // Next: the vertices whose star changed (a moved vertex and its neighbours), still eligible.
+    // Next: the vertices whose star changed significantly (a vertex that moved significantly and
+    // its neighbours), still eligible.
     std::fill(active.begin(), active.end(), 0);
     int64_t m = 0;
     for (size_t v = 0; v < n; ++v) {
       if (!moved[v]) continue;
       ++m;
+      if (moved[v] < 2) continue;
       for (int32_t t : ctx.vt.of(int32_t(v)))
         for (int32_t u : tets[t]) active[u] = 1;
     }

@@ -9,28 +9,32 @@
 namespace tetflow {
 namespace {
 
+constexpr double kMinRegularizationMove = 0.01;  // in units of the local target length
+
 // Unit normal at x from the quadratic fitting surface (paper ref. [20]): in the frame of the
 // area-weighted normal n0, fit z = a u^2 + b uv + c v^2 + d u + e v to the ring by least squares;
 // the normal at the origin is (-d, -e, 1). Falls back to n0 with fewer than 5 neighbours.
 Vec3 QuadricNormal(const Vec3& x, const std::vector<Vec3>& ring, const Vec3& n0) {
   if (ring.size() < 5 || n0.squaredNorm() == 0) return n0;
   Vec3 t1 = n0.unitOrthogonal(), t2 = n0.cross(t1);
-  Eigen::Matrix<double, Eigen::Dynamic, 5> M(ring.size(), 5);
-  Eigen::VectorXd z(ring.size());
   double scale = 0;
   for (const Vec3& q : ring) scale += (q - x).norm();
   scale /= double(ring.size());
   if (!(scale > 0)) return n0;
-  for (size_t k = 0; k < ring.size(); ++k) {
-    const Vec3 r = (ring[k] - x) / scale;
+  // Normal equations accumulated row by row (fixed size: no allocation).
+  Eigen::Matrix<double, 5, 5> A = Eigen::Matrix<double, 5, 5>::Zero();
+  Eigen::Matrix<double, 5, 1> rhs = Eigen::Matrix<double, 5, 1>::Zero();
+  for (const Vec3& q : ring) {
+    const Vec3 r = (q - x) / scale;
     const double u = r.dot(t1), v = r.dot(t2);
-    M.row(k) << u * u, u * v, v * v, u, v;
-    z[k] = r.dot(n0);
+    Eigen::Matrix<double, 5, 1> row;
+    row << u * u, u * v, v * v, u, v;
+    A += row * row.transpose();
+    rhs += row * r.dot(n0);
   }
-  const Eigen::Matrix<double, 5, 5> A = M.transpose() * M;
   Eigen::LDLT<Eigen::Matrix<double, 5, 5>> ldlt(A);
   if (ldlt.info() != Eigen::Success || !(std::abs(A.determinant()) > 1e-10)) return n0;
-  const Eigen::Matrix<double, 5, 1> c = ldlt.solve(M.transpose() * z);
+  const Eigen::Matrix<double, 5, 1> c = ldlt.solve(rhs);
   Vec3 n = n0 - c[3] * t1 - c[4] * t2;
   const double l = n.norm();
   if (!(l > 0) || !std::isfinite(l) || n.dot(n0) < 0.5 * l) return n0;  // a wild fit: keep n0
@@ -64,7 +68,8 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
       auto tris = ctx.tris_of(v);
       if (tris.empty()) continue;
       const int32_t pt = ctx.iface.triangle_patch[tris[0]];
-      std::vector<int32_t> nb;
+      thread_local std::vector<int32_t> nb;
+      nb.clear();
       double area = 0;
       for (int32_t t : tris) {
         const Tri& tr = ctx.iface.triangles[t];
@@ -78,8 +83,8 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
       // 2/3^(1/4) * A_i; the square root is what makes it a length, and what the global h uses).
       const double h = local_h ? kEquilateral * std::sqrt(area / double(tris.size()))
                                : kEquilateral * std::sqrt(parea[pt] / double(pcount[pt]));
-      std::vector<Vec3> ring;
-      ring.reserve(nb.size());
+      thread_local std::vector<Vec3> ring;
+      ring.clear();
       for (int32_t u : nb) ring.push_back(pts[u]);
       const Vec3 nrm = QuadricNormal(pts[v], ring, VertexNormal(ctx, v));
       // eq. (16): x^{k+1} = x^k - tau sum_j (|x_j - x_i| - h) P (x_i - x_j) / |x_i - x_j|, with
@@ -93,7 +98,9 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
       g -= nrm * nrm.dot(g);
       // tau = step * 2 / valence: the energy's Hessian in the tangent plane is about valence/2.
       disp[v] = -step * 2.0 / double(std::max<size_t>(ring.size(), 1)) * g;
-      has[v] = 1;
+      // A vertex already within 1 % of its target spacing is left where it is: such moves do not
+      // change the triangles' quality and would wake the interior step around every vertex.
+      has[v] = disp[v].norm() > kMinRegularizationMove * h;
     }
     if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },
                          [&](int32_t v) {
