@@ -29,9 +29,13 @@ struct TopologyOptions {
   // Surface quads bent by more than the coplanar angle may still swap their diagonal when the
   // wedge between the old and new triangles is thin (legality.h SurfaceChangeAllowed): within
   // this angle, and the surface moving by at most thin_wedge_gap x the local edge length
-  // (0: off, coplanar only).
-  double thin_wedge_angle_deg = 30.0;
-  double thin_wedge_gap = 0.1;
+  // (0: off, coplanar only). 40 deg / 0.12, measured with the full pipeline: against 30 / 0.1,
+  // poly52_small 12.19..160.02 deg -> 12.18..158.58 (interface Hausdorff 0.302 -> 0.300 h),
+  // poly52_medium >160 deg 5 -> 1 and Q<0.2 4 -> 2, gmsh_multi_small 9.71 -> 10.44 deg min;
+  // tetgen_regions_small unchanged. Feature edges above the 45 deg feature angle are curves and
+  // never flipped whatever this says.
+  double thin_wedge_angle_deg = 40.0;
+  double thin_wedge_gap = 0.12;
   bool multi_face_removal = true;  // Shewchuk's multi-face removal (inverse of edge removal)
   bool edge_removal = true;        // rings of >= 5 tets (interior) / >= 3 (exterior boundary)
   bool interface_flips = true;     // operations that replace interface or exterior triangles:
