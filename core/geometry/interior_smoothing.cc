@@ -155,8 +155,9 @@ int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMea
     std::swap(s.q, s.q_try);
     moved = true;
   };
-  // Line search from r along dir, halving; the first acceptable position is taken.
-  auto try_line = [&](const Vec3& dir, double r, bool energy_mode, int steps) {
+  // Line search from r along dir, halving; the first acceptable position is taken. Returns the
+  // step taken, 0 if none.
+  auto try_line = [&](const Vec3& dir, double r, bool energy_mode, int steps) -> double {
     for (int ls = 0; ls < steps; ++ls, r *= 0.5) {
       Vec3 p = pts[v] + r * dir;
       if (constrained) {
@@ -164,7 +165,7 @@ int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMea
         if (!ConstrainToClass(ctx, v, p, Constraint::kProjectKeepVolume, &c, &vn)) continue;
         p = c;
       }
-      if (p == pts[v]) return false;
+      if (p == pts[v]) return 0;
       ++*evals;
       Trial t;
       // Energy mode: eq. (17) decreases, worst incident quality not lowered. Max-min mode: the
@@ -179,10 +180,10 @@ int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMea
       if (ok) {
         accept(p);
         s.worst = t.worst, s.energy = t.energy, s.bad = t.bad;
-        return true;
+        return r;
       }
     }
-    return false;
+    return 0;
   };
   const bool do_paper = o.objective == "paper" || o.objective == "paper+worst";
   const bool do_worst = o.objective == "worst" || o.objective == "paper+worst";
@@ -194,6 +195,9 @@ int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMea
     return g;
   };
   if (do_paper) {
+    // Each descent step starts from twice the previous accepted one (at most 0.25 L): the
+    // energy's scale around a vertex changes little between its steps.
+    double r0 = 0.25 * L;
     for (int it = 0; it < 3; ++it) {
       const Eigen::Matrix3d P = MoveProjector(ctx, v);
       Vec3 d = Vec3::Zero();
@@ -205,7 +209,9 @@ int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMea
       d = P * d;
       const double dl = d.norm();
       if (!(dl > 0) || !std::isfinite(dl)) break;
-      if (!try_line(d / dl, 0.25 * L, true, 8)) break;
+      const double r = try_line(d / dl, r0, true, 8);
+      if (!(r > 0)) break;
+      r0 = std::min(0.25 * L, 2 * r);
     }
   }
   if (do_worst) {
@@ -229,7 +235,7 @@ int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMea
       // First step: where the linear model of the active tets would gain half the worst (at
       // least 0.05: dihedral measures of near-flat tets are 0 or negative), within [1e-3 L, 0.25 L].
       const double r = std::min(0.25 * L, std::max(1e-3 * L, 0.5 * std::max(s.worst, 0.05) / dl));
-      if (!try_line(d / dl, r, false, 8)) break;
+      if (!(try_line(d / dl, r, false, 8) > 0)) break;
     }
   }
   if (!moved) return 0;
