@@ -182,16 +182,25 @@ absl::Status MutableMesh::CheckConsistency() const {
   return absl::OkStatus();
 }
 
-void MutableMesh::Compact(SegmentedMesh& mesh) const {
+void MutableMesh::Compact(SegmentedMesh& mesh, TetNeighbors* neighbors) const {
   mesh.tets.clear();
   mesh.labels.clear();
   mesh.tets.reserve(alive_count_);
   mesh.labels.reserve(alive_count_);
+  std::vector<int32_t> dense;
+  if (neighbors) dense.assign(tets_.size(), kNoTet);
   for (int32_t t = 0; t < num_slots(); ++t)
     if (alive(t)) {
+      if (neighbors) dense[t] = static_cast<int32_t>(mesh.tets.size());
       mesh.tets.push_back(tets_[t]);
       mesh.labels.push_back(labels_[t]);
     }
+  if (!neighbors) return;
+  neighbors->resize(mesh.tets.size());
+  for (int32_t t = 0; t < num_slots(); ++t)
+    if (alive(t))
+      for (int f = 0; f < 4; ++f)
+        (*neighbors)[dense[t]][f] = nbr_[t][f] == kNoTet ? kNoTet : dense[nbr_[t][f]];
 }
 
 }  // namespace tetflow::topology

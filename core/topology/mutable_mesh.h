@@ -57,8 +57,9 @@ class MutableMesh {
   // Checks that the adjacency is symmetric and that neighbours share the face (tests).
   absl::Status CheckConsistency() const;
 
-  // Writes the live tets, in slot order, into mesh.tets / mesh.labels (points untouched).
-  void Compact(SegmentedMesh& mesh) const;
+  // Writes the live tets, in slot order, into mesh.tets / mesh.labels (points untouched) and,
+  // if given, their face adjacency in the same numbering (what BuildTetNeighbors would give).
+  void Compact(SegmentedMesh& mesh, TetNeighbors* neighbors = nullptr) const;
 
  private:
   const std::vector<Vec3>* points_ = nullptr;

@@ -13,7 +13,8 @@ namespace tetflow {
 absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
                                                const InterfaceStructure& iface,
                                                const TopologyOptions& options,
-                                               const std::function<bool()>& cancelled) {
+                                               const std::function<bool()>& cancelled,
+                                               TetNeighbors* neighbors_out) {
   if (!(options.quality_threshold > 0 && options.quality_threshold <= 1))
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: quality_threshold %g out of range (0, 1]", options.quality_threshold));
@@ -81,7 +82,7 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   report.counters["ms_sweeps"] = ms(t0);
   t0 = Clock::now();
   // Whatever happened, the mesh written back is valid: every applied flip was complete.
-  m.Compact(mesh);
+  m.Compact(mesh, neighbors_out);
   report.counters["ms_compact"] = ms(t0);
   report.counters["tets_after"] = static_cast<int64_t>(mesh.tets.size());
   for (int32_t l : mesh.labels)

@@ -9,6 +9,7 @@
 
 #include "absl/status/statusor.h"
 #include "core/interfaces/interface_structure.h"
+#include "core/mesh/adjacency.h"
 #include "core/mesh/segmented_mesh.h"
 
 namespace tetflow {
@@ -65,10 +66,13 @@ struct TopologyReport {
 // count untouched, no tet inverted, no curve or corner edge flipped, interface triangles replaced
 // only by coplanar ones of the same patch. `iface` is the structure of `mesh` on entry (its
 // triangle lists go stale on return; vertex classes and curves stay valid).
-// `cancelled` is polled at least once a second.
+// `cancelled` is polled at least once a second. `neighbors_out`, if given, receives the face
+// adjacency of the returned tets (BuildTetNeighbors' result, without rebuilding it), also
+// when cancelled.
 absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
                                                const InterfaceStructure& iface,
                                                const TopologyOptions& options,
-                                               const std::function<bool()>& cancelled = nullptr);
+                                               const std::function<bool()>& cancelled = nullptr,
+                                               TetNeighbors* neighbors_out = nullptr);
 
 }  // namespace tetflow

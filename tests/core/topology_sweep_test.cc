@@ -102,6 +102,19 @@ TEST(TopologySweep, PerturbedGridImprovesAndKeepsEveryInvariant) {
   EXPECT_EQ(inv->interface_triangles_before, inv->interface_triangles_after);
 }
 
+TEST(TopologySweep, ReturnsTheAdjacencyOfTheNewTets) {
+  SegmentedMesh m = PerturbedGrid(0.3, 11);
+  const InterfaceStructure iface = Iface(m);
+  const auto tets_before = m.tets;
+  TetNeighbors nb;
+  auto r = ImproveTopology(m, iface, TopologyOptions{}, nullptr, &nb);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_NE(m.tets, tets_before) << "nothing was flipped: the test shows nothing";
+  auto want = BuildTetNeighbors(m);
+  ASSERT_TRUE(want.ok()) << want.status();
+  EXPECT_EQ(nb, *want);
+}
+
 TEST(TopologySweep, DeterministicWhateverTheThreadCount) {
   SegmentedMesh a = PerturbedGrid(0.3, 5), b = a;
   const InterfaceStructure iface = Iface(a);
