@@ -33,8 +33,12 @@ inline double DihedralAngleScore(double theta) {
   return s / kRegularDihedralSin;
 }
 
-// S of the tet (a, b, c, d), any orientation; 0 when a face has zero area.
-inline double DihedralScore(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
+// min(S, cap) of the tet (a, b, c, d), any orientation (S = 0 when a face has zero area). The
+// cap lets the obtuse angle's trigonometry be skipped when a cheap lower bound of its score,
+// sin(theta) - (warp - 1) (pi / 2) |cos(theta)| (|cos(k phi) - cos(phi)| <= (k - 1) phi and
+// phi <= (pi / 2) sin(phi) for phi = theta - 90 deg), is already no lower than the minimum.
+inline double DihedralScore(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d,
+                            double cap = 2.0) {
   const Vec3* p[4] = {&a, &b, &c, &d};
   Vec3 n[4];  // unit normals of the faces opposite each vertex, one winding (all in or all out)
   for (int i = 0; i < 4; ++i) {
@@ -54,15 +58,19 @@ inline double DihedralScore(const Vec3& a, const Vec3& b, const Vec3& c, const V
       if (c > cmax) cmax = c, kmax = k, lmax = l;
       if (c < cmin) cmin = c, kmin = k, lmin = l;
     }
-  const double s_small = n[kmax].cross(n[lmax]).norm();  // sin of the smallest angle
+  const double low = std::min(cap * kRegularDihedralSin,
+                              n[kmax].cross(n[lmax]).norm());  // sin of the smallest angle
+  const double sin_large = n[kmin].cross(n[lmin]).norm();
   double s_large;
   if (cmin >= 0) {
-    s_large = n[kmin].cross(n[lmin]).norm();  // largest angle <= 90 deg
+    s_large = sin_large;  // largest angle <= 90 deg
+  } else if (sin_large + (kObtuseDihedralWarp - 1) * (M_PI / 2) * cmin >= low) {
+    s_large = low;  // its score is no lower than `low`: no need for it
   } else {
-    const double theta = std::atan2(n[kmin].cross(n[lmin]).norm(), cmin);
+    const double theta = std::atan2(sin_large, cmin);
     s_large = std::cos((theta - M_PI / 2) * kObtuseDihedralWarp);  // < 0 beyond 170.8 deg
   }
-  return std::min(s_small, s_large) / kRegularDihedralSin;
+  return std::min(low, s_large) / kRegularDihedralSin;
 }
 
 // The measure of tet (a, b, c, d) (positive orientation assumed; an inverted tet's Q < 0).
@@ -70,7 +78,7 @@ inline double TetFlipMeasure(FlipMeasure m, const Vec3& a, const Vec3& b, const 
                              const Vec3& d) {
   const double q = LiuJoeQ(a, b, c, d);
   if (m == FlipMeasure::kQ || !(q > 0)) return q;
-  return std::min(q, DihedralScore(a, b, c, d));
+  return DihedralScore(a, b, c, d, q);  // min(q, S)
 }
 
 }  // namespace tetflow::topology

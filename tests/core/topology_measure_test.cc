@@ -38,6 +38,9 @@ TEST(FlipMeasure, TetScoreIsTheWorstOfItsSixAngles) {
     ASSERT_NEAR(DihedralScore(a, b, c, d), want, 1e-9) << k;
     // Either orientation gives the same score.
     ASSERT_NEAR(DihedralScore(a, b, d, c), want, 1e-9) << k;
+    // With a cap, exactly min(score, cap) (the cap only skips work).
+    for (double cap : {0.05, 0.2, 0.5, 1.0})
+      ASSERT_NEAR(DihedralScore(a, b, c, d, cap), std::min(want, cap), 1e-9) << k << " " << cap;
     ++checked;
   }
   EXPECT_GT(checked, 1900);
