@@ -282,14 +282,13 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
           if (v0 != 0) drift = std::max(drift, std::abs(vol.at(l) - v0) / std::abs(v0));
       }
       to.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - drift);
-      auto tr = ImproveTopology(mesh, ctx.iface, to, ctx.cancelled);
+      // The topology step hands back the face adjacency of the tets it wrote (no rebuild here:
+      // on 3 M tets that is seconds per round).
+      auto tr = ImproveTopology(mesh, ctx.iface, to, ctx.cancelled, &neighbors);
       if (!tr.ok()) {
         if (ctx.cancelled()) break;
         return tr.status();
       }
-      auto nb = BuildTetNeighbors(mesh);
-      if (!nb.ok()) return nb.status();
-      neighbors = std::move(*nb);
       auto s2 = BuildInterfaceStructure(mesh, neighbors, options.feature_angle, ctx.cancelled);
       if (!s2.ok()) {
         if (ctx.cancelled()) break;
