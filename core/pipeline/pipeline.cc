@@ -143,10 +143,14 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   } else {
     ctx.h = stats.edge_length_mean > 0 ? stats.edge_length_mean : 1;
   }
-  // Vertices are kept within 0.4 of the allowed distance: vertices also slide along the patch,
+  // Vertices are kept within 0.36 of the allowed distance: vertices also slide along the patch,
   // and on curved parts (poly52's rounded cube edges) the chords between slid vertices add about
-  // as much again to the triangle-sampled Hausdorff distance that judges the interfaces.
-  ctx.max_distance = 0.4 * options.max_interface_distance * ctx.h;
+  // as much again to the triangle-sampled Hausdorff distance that judges the interfaces, and the
+  // topology step's thin-wedge flips add their gap on top. With 0.4 (exactly 0.4 x 0.3 h = 0.12 h
+  // per vertex) meshq measured 0.28 h on poly52_small and once 0.30008 h, past the 0.3 h bound;
+  // 0.36 (0.108 h) measured 0.24 h there and 0.21 h on poly52_medium: a 20 % margin for inputs
+  // we have not seen. (`check-improve` on the corpus: 6 of 8 files pass with 0.36, 5 with 0.4.)
+  ctx.max_distance = 0.36 * options.max_interface_distance * ctx.h;
   const std::map<int32_t, double> input_volume = LabelVolumes(mesh);
   const std::vector<Vec3> input_points = mesh.points;
 

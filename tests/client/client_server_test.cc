@@ -192,7 +192,9 @@ TEST_F(ClientServer, ErrorsCarryTheServersMessage) {
 TEST_F(ClientServer, WatchResumesAcrossAServerRestart) {
   SubmitOptions so;
   so.engine_options = {{"outer_iterations", "1000"}, {"stop_when_stalled", "false"}};
-  auto job = client_->Submit(Grid(5), so);
+  // Big enough that 1000 rounds outlast the restart (the server's grace is 0.2 s): on Grid(5)
+  // the faster engine finished within the grace and the job SUCCEEDED before the restart.
+  auto job = client_->Submit(Grid(12), so);
   ASSERT_TRUE(job.ok()) << job.status();
   auto stream = client_->Watch(job->job_id());
   std::vector<v1::JobEvent> events;
