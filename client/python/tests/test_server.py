@@ -275,7 +275,9 @@ def test_watch_resumes_across_a_server_restart(server, tmp_path):
     s.start()
     try:
         c = tetflow.Client(s.address, token=TOKEN, retry_seconds=30)
-        pts, tets, labels = meshes.cube_grid(n=5, jitter=0.2, seed=4)
+        # Big enough that 1000 rounds outlast the restart and the cancel: on n=5 the faster
+        # engine finished the resumed job before the cancel reached it (SUCCEEDED).
+        pts, tets, labels = meshes.cube_grid(n=12, jitter=0.2, seed=4)
         job = c.submit((pts, tets, labels), outer_iterations=1000, stop_when_stalled=False)
         seen, restarted = [], threading.Event()
 
