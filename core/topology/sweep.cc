@@ -1,6 +1,7 @@
 #include "core/topology/sweep.h"
 
 #include <algorithm>
+#include <cmath>
 #include <vector>
 
 #include "absl/strings/str_format.h"
@@ -8,6 +9,21 @@
 #include "core/topology/operations.h"
 
 namespace tetflow::topology {
+
+FlipContext MakeFlipContext(const MutableMesh& m, const InterfaceStructure& iface,
+                            const TopologyOptions& options) {
+  FlipContext ctx;
+  ctx.mesh = &m;
+  ctx.iface = &iface;
+  ctx.cos_coplanar = std::cos(options.coplanar_angle_deg * M_PI / 180.0);
+  ctx.cos_thin_wedge = std::cos(options.thin_wedge_angle_deg * M_PI / 180.0);
+  ctx.thin_wedge_gap = options.thin_wedge_gap;
+  ctx.edge_removal = options.edge_removal;
+  ctx.multi_face_removal = options.multi_face_removal;
+  ctx.interface_flips = options.interface_flips;
+  ctx.surface_threshold = options.surface_threshold;
+  return ctx;
+}
 
 void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best) {
   const MutableMesh& m = *ctx_in.mesh;

@@ -13,6 +13,7 @@
 #include "absl/status/status.h"
 #include "core/topology/legality.h"
 #include "core/topology/mutable_mesh.h"
+#include "core/topology/topology.h"
 
 namespace tetflow::topology {
 
@@ -22,6 +23,11 @@ struct SweepOptions {
   bool worst_first = false;  // visit a pass's bad tets by increasing Q instead of by slot
                              // (measured on the corpus: no better, so off)
 };
+
+// The legality and ranking settings of `options` for operations on `m` (mesh, interface; the
+// volume budget is the caller's).
+FlipContext MakeFlipContext(const MutableMesh& m, const InterfaceStructure& iface,
+                            const TopologyOptions& options);
 
 // The best legal operation removing a face or an edge of tet t (Algorithm 1 steps a-c);
 // c->op == Op::kNone when there is none.

@@ -62,15 +62,7 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   report.counters["ms_build"] = ms(t0);
   t0 = Clock::now();
 
-  topology::FlipContext ctx;
-  ctx.iface = &iface;
-  ctx.cos_coplanar = std::cos(options.coplanar_angle_deg * M_PI / 180.0);
-  ctx.cos_thin_wedge = std::cos(options.thin_wedge_angle_deg * M_PI / 180.0);
-  ctx.thin_wedge_gap = options.thin_wedge_gap;
-  ctx.edge_removal = options.edge_removal;
-  ctx.multi_face_removal = options.multi_face_removal;
-  ctx.interface_flips = options.interface_flips;
-  ctx.surface_threshold = options.surface_threshold;
+  topology::FlipContext ctx = topology::MakeFlipContext(m, iface, options);
   topology::VolumeBudget budget;
   budget.Init(m, options.max_volume_change);
 

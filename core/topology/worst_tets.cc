@@ -22,16 +22,7 @@ absl::StatusOr<std::string> DescribeWorstTets(const SegmentedMesh& mesh,
       mesh, options.dihedral_measure ? FlipMeasure::kQDihedral : FlipMeasure::kQ);
   if (!built.ok()) return built.status();
   const MutableMesh& m = *built;
-  FlipContext ctx;
-  ctx.mesh = &m;
-  ctx.iface = &iface;
-  ctx.cos_coplanar = std::cos(options.coplanar_angle_deg * M_PI / 180.0);
-  ctx.cos_thin_wedge = std::cos(options.thin_wedge_angle_deg * M_PI / 180.0);
-  ctx.thin_wedge_gap = options.thin_wedge_gap;
-  ctx.edge_removal = options.edge_removal;
-  ctx.multi_face_removal = options.multi_face_removal;
-  ctx.interface_flips = options.interface_flips;
-  ctx.surface_threshold = options.surface_threshold;
+  FlipContext ctx = MakeFlipContext(m, iface, options);
   VolumeBudget budget;
   budget.Init(m, options.max_volume_change);
   ctx.budget = &budget;

@@ -17,6 +17,7 @@
 #include "core/interfaces/interface_structure.h"
 #include "core/io/mesh_io.h"
 #include "core/mesh/adjacency.h"
+#include "core/mesh/example_meshes.h"
 #include "core/mesh/orientation.h"
 #include "core/quality/stats.h"
 #include "core/quality/tet_quality.h"
@@ -62,29 +63,9 @@ void BadTetCensus(const SegmentedMesh& m, const InterfaceStructure& iface, doubl
 // (for x > N/2), every vertex moved at random (fixed seed) by up to 0.25 within the planes it
 // lies on, so the interfaces stay flat: a synthetic stand-in for corpus-scale inputs.
 SegmentedMesh Grid(int n) {
-  SegmentedMesh m;
-  auto id = [n](int i, int j, int k) { return (k * (n + 1) + j) * (n + 1) + i; };
-  for (int k = 0; k <= n; ++k)
-    for (int j = 0; j <= n; ++j)
-      for (int i = 0; i <= n; ++i) m.points.emplace_back(i, j, k);
-  const int perms[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2}, {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
   const int h = n / 2;
-  for (int k = 0; k < n; ++k)
-    for (int j = 0; j < n; ++j)
-      for (int i = 0; i < n; ++i)
-        for (const auto& p : perms) {
-          int c[3] = {i, j, k};
-          Tet t;
-          t[0] = id(c[0], c[1], c[2]);
-          for (int s = 0; s < 3; ++s) {
-            c[p[s]] += 1;
-            t[s + 1] = id(c[0], c[1], c[2]);
-          }
-          const auto& P = m.points;
-          if (SignedVolume(P[t[0]], P[t[1]], P[t[2]], P[t[3]]) < 0) std::swap(t[2], t[3]);
-          m.tets.push_back(t);
-          m.labels.push_back(i < h ? 1 : (j < h ? 2 : 3));
-        }
+  SegmentedMesh m =
+      MakeLabeledGrid(n, 1.0, [h](int i, int j, int) { return i < h ? 1 : (j < h ? 2 : 3); });
   uint64_t state = 12345;
   auto rnd = [&]() {  // splitmix64 -> [-0.25, 0.25]
     uint64_t z = (state += 0x9e3779b97f4a7c15ull);
