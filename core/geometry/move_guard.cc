@@ -115,7 +115,7 @@ bool GeomContext::Refresh() {
   return true;
 }
 
-double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad) {
+double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad, double reject_below) {
   const auto& pts = ctx.mesh->points;
   double worst = 1e300;
   *valid = true;
@@ -130,6 +130,10 @@ double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* va
         return -1;
       }
       const double Q = LiuJoeQ(*q[0], *q[1], *q[2], *q[3]);
+      if (Q < reject_below) {
+        *valid = false;
+        return -1;
+      }
       nbad += Q < kBadQuality;
       worst = std::min(worst, Q);
     }
@@ -144,6 +148,10 @@ double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* va
         return -1;
       }
       const double Q = TriangleQuality(*q[0], *q[1], *q[2]);
+      if (Q < reject_below) {
+        *valid = false;
+        return -1;
+      }
       nbad += Q < kBadQuality;
       worst = std::min(worst, Q);
     }
@@ -199,14 +207,16 @@ Eigen::Matrix3d VolumeNeutralProjector(const GeomContext& ctx, int32_t v) {
 // triangles around it cut chords through the original surface (poly52's rounded cube edges):
 // the edge midpoints and centroids of its interface triangles must stay within 1.5 x the
 // allowed vertex distance of the original patch too. Each edge midpoint is checked once (an
-// edge is shared by two triangles of the fan), each walk starts where the previous one ended.
+// edge is shared by two triangles of the fan), each walk starts where the previous one ended and
+// stops as soon as it is within the limit.
 bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p) {
   if (ctx.iface.vertex_class[v] != VertexClass::kSurface) return true;
   const auto& pts = ctx.mesh->points;
   const double limit2 = std::pow(1.5 * ctx.max_distance, 2);
   const int32_t patch = ctx.orig_patch[v];
   int32_t hint = ctx.hint[v];
-  auto far = [&](const Vec3& y) { return (ctx.original.ClosestOnPatch(patch, y, &hint) - y).squaredNorm() > limit2; };
+  // The walk stops at the first original triangle within the limit (most points are close).
+  auto far = [&](const Vec3& y) { return !ctx.original.PatchWithin(patch, y, limit2, &hint); };
   constexpr int kDone = 64;
   int32_t done[kDone];
   int ndone = 0;
@@ -293,7 +303,8 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
     if (p == x) return 0;
     bool valid;
     int bad = 0;
-    const double q = WorstQualityAt(ctx, v, p, &valid, &bad);
+    // Every acceptance refuses a worst below `required`: the first such element ends the trial.
+    const double q = WorstQualityAt(ctx, v, p, &valid, &bad, required);
     if (!valid) continue;
     // kFloor also refuses to push a tet into the lowest quality bin.
     if (a == Acceptance::kFloor && bad > bad0) continue;

@@ -87,8 +87,11 @@ absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_
 // would be inverted (uncertain orientation counts as inverted; in surface mode, a triangle whose
 // normal turns more than 90 degrees from the input's).
 // `bad`, if given, receives the number of those elements with quality below kBadQuality.
+// An element with quality below `reject_below` also sets *valid to false (and ends the scan:
+// callers that refuse such a position need not measure the rest).
 inline constexpr double kBadQuality = 0.2;  // the paper's first bin, [0, 0.2)
-double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad = nullptr);
+double WorstQualityAt(const GeomContext& ctx, int32_t v, const Vec3& p, bool* valid, int* bad = nullptr,
+                      double reject_below = -1e300);
 
 // Constrains `p` to v's class: interior unchanged; surface/curve projected or distance-bounded.
 // Returns false when no acceptable position exists (kProjectKeepVolume too far off). For

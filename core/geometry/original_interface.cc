@@ -66,12 +66,20 @@ int32_t OriginalInterface::CurveHint(int32_t v) const {
   return std::max(0, pos - 1);
 }
 
-Vec3 OriginalInterface::ClosestOnPatch(int32_t patch, const Vec3& p, int32_t* hint) const {
+// The greedy walk of ClosestOnPatch. `stop(best_d)` is asked after every improvement (and for
+// the start): the walk's distance only decreases, so a caller that needs only "closer than r"
+// may stop at the first triangle within r. Returns the squared distance of the result.
+template <typename Stop>
+double OriginalInterface::WalkPatch(int32_t patch, const Vec3& p, int32_t* hint, Vec3* point,
+                                    const Stop& stop) const {
   int32_t best = *hint;
-  if (best < 0) return p;
   const Tri& t0 = triangles_[best];
   Vec3 best_point = ClosestPointOnTriangle(p, points_[t0[0]], points_[t0[1]], points_[t0[2]]);
   double best_d = (best_point - p).squaredNorm();
+  if (stop(best_d)) {
+    *point = best_point;
+    return best_d;
+  }
   // Triangles already measured in this walk (the rings of neighbouring triangles overlap): a
   // repeat would give the same distance, so skipping it does not change the result.
   constexpr int kSeen = 96;
@@ -91,12 +99,33 @@ Vec3 OriginalInterface::ClosestOnPatch(int32_t patch, const Vec3& p, int32_t* hi
         const Tri& tr = triangles_[t];
         const Vec3 q = ClosestPointOnTriangle(p, points_[tr[0]], points_[tr[1]], points_[tr[2]]);
         const double d = (q - p).squaredNorm();
-        if (d < best_d || (d == best_d && t < best)) best_d = d, best = t, best_point = q;
+        if (d < best_d || (d == best_d && t < best)) {
+          best_d = d, best = t, best_point = q;
+          if (stop(best_d)) {
+            *hint = best;
+            *point = best_point;
+            return best_d;
+          }
+        }
       }
     if (best == start) break;
   }
   *hint = best;
-  return best_point;
+  *point = best_point;
+  return best_d;
+}
+
+Vec3 OriginalInterface::ClosestOnPatch(int32_t patch, const Vec3& p, int32_t* hint) const {
+  if (*hint < 0) return p;
+  Vec3 q;
+  WalkPatch(patch, p, hint, &q, [](double) { return false; });
+  return q;
+}
+
+bool OriginalInterface::PatchWithin(int32_t patch, const Vec3& p, double dist2, int32_t* hint) const {
+  if (*hint < 0) return true;  // ClosestOnPatch answers p itself
+  Vec3 q;
+  return WalkPatch(patch, p, hint, &q, [dist2](double d) { return d <= dist2; }) <= dist2;
 }
 
 Vec3 OriginalInterface::SegmentDirection(int32_t curve, int32_t seg) const {

@@ -20,6 +20,10 @@ class OriginalInterface {
   // triangle `*hint` (an index into the original triangles; updated). Valid for points that move
   // less than about one ring per call, which every step guarantees (moves are a fraction of h).
   Vec3 ClosestOnPatch(int32_t patch, const Vec3& p, int32_t* hint) const;
+  // Whether the point ClosestOnPatch would find is within sqrt(dist2) of `p`: the same walk,
+  // stopped at the first triangle within the distance (its distance only decreases). `*hint` is
+  // left where the walk stopped.
+  bool PatchWithin(int32_t patch, const Vec3& p, double dist2, int32_t* hint) const;
   // Closest point to `p` on the original polyline of `curve`, walking from segment `*hint`.
   Vec3 ClosestOnCurve(int32_t curve, const Vec3& p, int32_t* hint) const;
 
@@ -38,6 +42,9 @@ class OriginalInterface {
   Vec3 SegmentDirection(int32_t curve, int32_t seg) const;
 
  private:
+  template <typename Stop>
+  double WalkPatch(int32_t patch, const Vec3& p, int32_t* hint, Vec3* point, const Stop& stop) const;
+
   std::vector<Vec3> points_;
   std::vector<Tri> triangles_;
   std::vector<int32_t> triangle_patch_;
