@@ -56,7 +56,8 @@ absl::StatusOr<std::vector<IfaceTri>> InterfaceTriangles(const SegmentedMesh& m)
 std::string InvariantReport::Violations(double volume_tolerance) const {
   std::string s;
   if (not_positive) absl::StrAppend(&s, not_positive, " tets not certainly positive; ");
-  if (vertices_changed) absl::StrAppend(&s, vertices_changed, " vertices moved; ");
+  if (vertices_changed)
+    absl::StrAppend(&s, vertices_changed, " interface or boundary vertices moved; ");
   if (!same_label_pairs) absl::StrAppend(&s, "the set of label pairs changed; ");
   if (vertex_patch_mismatches)
     absl::StrAppend(&s, vertex_patch_mismatches, " vertices changed their patches; ");
@@ -74,8 +75,15 @@ absl::StatusOr<InvariantReport> CompareTopology(const SegmentedMesh& before,
     return absl::InvalidArgumentError(absl::StrFormat(
         "vertex count changed: %d -> %d", before.points.size(), after.points.size()));
   InvariantReport r;
-  for (size_t i = 0; i < before.points.size(); ++i)
-    if (before.points[i] != after.points[i]) ++r.vertices_changed;
+  auto tb = InterfaceTriangles(before);
+  if (!tb.ok()) return absl::InvalidArgumentError(absl::StrCat("before: ", tb.status().message()));
+  {
+    std::vector<uint8_t> on_surface(before.points.size(), 0);
+    for (const IfaceTri& t : *tb)
+      for (int32_t v : t.v) on_surface[v] = 1;
+    for (size_t i = 0; i < before.points.size(); ++i)
+      if (before.points[i] != after.points[i]) ++(on_surface[i] ? r.vertices_changed : r.interior_vertices_moved);
+  }
   for (size_t t = 0; t < after.tets.size(); ++t) {
     const Tet& v = after.tets[t];
     const auto& p = after.points;
@@ -92,8 +100,6 @@ absl::StatusOr<InvariantReport> CompareTopology(const SegmentedMesh& before,
   for (const auto& [l, v] : r.volume_after)
     if (!r.volume_before.count(l)) r.max_relative_volume_change = INFINITY;
 
-  auto tb = InterfaceTriangles(before);
-  if (!tb.ok()) return absl::InvalidArgumentError(absl::StrCat("before: ", tb.status().message()));
   auto ta = InterfaceTriangles(after);
   if (!ta.ok()) return absl::InvalidArgumentError(absl::StrCat("after: ", ta.status().message()));
   r.interface_triangles_before = static_cast<int64_t>(tb->size());

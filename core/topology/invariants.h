@@ -18,7 +18,11 @@ namespace tetflow::topology {
 
 struct InvariantReport {
   int64_t not_positive = 0;          // tets whose orientation is not certainly positive
-  int64_t vertices_changed = 0;      // points differing (bit for bit) from the input
+  // Points differing (bit for bit) from the input: on an interface or the exterior boundary
+  // of the input (a violation), and inside one label (allowed: composite operations move
+  // interior vertices inside their stars, which changes no volume and no interface).
+  int64_t vertices_changed = 0;
+  int64_t interior_vertices_moved = 0;
   std::map<int32_t, double> volume_before, volume_after;  // per label
   double max_relative_volume_change = 0;
   bool same_label_pairs = true;      // the set of (lo, hi) pairs with a common face
@@ -32,7 +36,7 @@ struct InvariantReport {
   std::map<std::pair<int32_t, int32_t>, double> area_before, area_after;
   double max_relative_area_change = 0;
 
-  // Empty when every hard property holds (positivity, vertices, label pairs, vertex patches,
+  // Empty when every hard property holds (positivity, surface vertices kept, label pairs, vertex patches,
   // curve edges, volume within `volume_tolerance`); else what failed.
   std::string Violations(double volume_tolerance) const;
 };

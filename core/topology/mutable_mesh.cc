@@ -163,6 +163,16 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
   return absl::OkStatus();
 }
 
+void MutableMesh::EnableVertexMoves(std::vector<Vec3>* points) {
+  if (points == points_) movable_points_ = points;
+}
+
+void MutableMesh::MoveVertex(int32_t v, const Vec3& p, const int32_t* star, int n) {
+  if (movable_points_ == nullptr) return;
+  (*movable_points_)[v] = p;
+  for (int i = 0; i < n; ++i) quality_[star[i]] = Q(measure_, *points_, tets_[star[i]]);
+}
+
 absl::Status MutableMesh::CheckConsistency() const {
   for (int32_t t = 0; t < num_slots(); ++t) {
     if (!alive(t)) continue;

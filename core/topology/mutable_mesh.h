@@ -54,6 +54,14 @@ class MutableMesh {
                        const int32_t* new_labels, int n_new, int32_t* out_slots = nullptr,
                        bool uncovered_become_exterior = false);
 
+  // Lets MoveVertex change the positions: `points` must be the vector the mesh was built
+  // from (its owner's, written in place; nothing is copied).
+  void EnableVertexMoves(std::vector<Vec3>* points);
+  // Moves vertex v to `p` and re-caches the measure of `star` (the live tets containing v,
+  // n of them; VertexStar). Only after EnableVertexMoves; the caller guarantees that no tet
+  // inverts (no check here).
+  void MoveVertex(int32_t v, const Vec3& p, const int32_t* star, int n);
+
   // Checks that the adjacency is symmetric and that neighbours share the face (tests).
   absl::Status CheckConsistency() const;
 
@@ -63,6 +71,7 @@ class MutableMesh {
 
  private:
   const std::vector<Vec3>* points_ = nullptr;
+  std::vector<Vec3>* movable_points_ = nullptr;  // == points_ after EnableVertexMoves
   std::vector<Tet> tets_;
   std::vector<int32_t> labels_;
   std::vector<double> quality_;

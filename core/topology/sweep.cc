@@ -4,9 +4,12 @@
 #include <cmath>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/topology/edge_ring.h"
+#include "core/topology/flip_and_smooth.h"
 #include "core/topology/operations.h"
+#include "core/topology/vertex_star.h"
 
 namespace tetflow::topology {
 
@@ -25,7 +28,8 @@ FlipContext MakeFlipContext(const MutableMesh& m, const InterfaceStructure& ifac
   return ctx;
 }
 
-void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best) {
+void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best,
+                   std::vector<Candidate>* all) {
   const MutableMesh& m = *ctx_in.mesh;
   // Operations that move an interface spend the per-label volume budget: only for tets below
   // the surface threshold, so that it goes to the tets the targets judge.
@@ -34,7 +38,9 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best) {
   best->op = Op::kNone;
   best->min_q = kRefused;
   Candidate c;
+  if (all) all->clear();
   auto consider = [&](bool ok) {
+    if (ok && all) all->push_back(c);
     if (ok && c.min_q > best->min_q) *best = c;
     c.uncovered_become_exterior = false;
     c.n_vol = 0;
@@ -64,6 +70,41 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best) {
   }
 }
 
+namespace {
+
+// A composite must raise the bad tet's measure by this much (measure units).
+constexpr double kCompositeMargin = 1e-4;
+
+// Applies the operation of `sc`, then moves its vertex; stamps every vertex whose
+// neighbourhood changed with `op_number` and resets the evaluation of the changed tets.
+absl::Status ApplySmoothed(MutableMesh& m, const SmoothedCandidate& sc, int64_t op_number,
+                           std::vector<int64_t>& vertex_stamp, std::vector<int64_t>& tried_at,
+                           std::vector<int32_t>& star) {
+  const Candidate& c = sc.op;
+  for (int i = 0; i < c.n_old; ++i)
+    for (int32_t v : m.tet(c.old_tets[i])) vertex_stamp[v] = op_number;
+  std::array<int32_t, kMaxNew> slots;
+  absl::Status s = m.Replace(c.old_tets.data(), c.n_old, c.new_tets.data(), c.new_labels.data(),
+                             c.n_new, slots.data(), c.uncovered_become_exterior);
+  if (!s.ok()) return s;
+  if (static_cast<size_t>(m.num_slots()) > tried_at.size()) tried_at.resize(m.num_slots(), -1);
+  for (int i = 0; i < c.n_new; ++i) tried_at[slots[i]] = -1;
+  int32_t seed = kNoTet;
+  for (int i = 0; i < c.n_new && seed == kNoTet; ++i)
+    if (std::find(c.new_tets[i].begin(), c.new_tets[i].end(), sc.vertex) != c.new_tets[i].end())
+      seed = slots[i];
+  if (seed == kNoTet || !VertexStar(m, seed, sc.vertex, kMaxStar + kMaxNew, &star))
+    return absl::InternalError(absl::StrFormat("the star of vertex %d is lost", sc.vertex));
+  m.MoveVertex(sc.vertex, sc.pos, star.data(), static_cast<int>(star.size()));
+  for (int32_t t : star) {
+    tried_at[t] = -1;
+    for (int32_t v : m.tet(t)) vertex_stamp[v] = op_number;
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
                        const SweepOptions& options, const std::function<bool()>& cancelled,
                        std::map<std::string, int64_t>& counters) {
@@ -88,6 +129,9 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<int64_t> tried_at(m.num_slots(), -1);
   std::array<int32_t, kMaxNew> slots;
   std::vector<int32_t> order;
+  std::vector<Candidate> all;
+  std::vector<int32_t> star;
+  SmoothedCandidate smoothed;
   for (int pass = 1; pass <= options.passes; ++pass) {
     int64_t done = 0;
     // This pass's bad tets, worst first (ties by slot): the worst tet gets the first choice
@@ -115,9 +159,28 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
         return absl::CancelledError(
             absl::StrFormat("topology: cancelled in pass %d at tet slot %d", pass, t));
       }
-      BestOperation(ctx, t, &best);
+      const bool composite = options.flip_and_smooth_threshold > 0 &&
+                             m.quality(t) < options.flip_and_smooth_threshold;
+      BestOperation(ctx, t, &best, composite ? &all : nullptr);
       if (best.op == Op::kNone || !(best.min_q > m.quality(t))) {
-        tried_at[t] = ops;
+        // No single operation lifts t: an operation followed by moving one of its interior
+        // vertices may (flip_and_smooth.h); it must beat t by a margin, so that it never
+        // trades the tet for an equally bad one.
+        smoothed.min_q = kRefused;  // (trials accumulate)
+        bool found = false;
+        if (composite) found = BestFlipAndSmooth(ctx, all, m.quality(t) + kCompositeMargin, &smoothed);
+        if (!found) {
+          tried_at[t] = ops;
+          continue;
+        }
+        absl::Status s = ApplySmoothed(m, smoothed, ++ops, vertex_stamp, tried_at, star);
+        if (!s.ok())
+          return absl::InternalError(absl::StrFormat("topology: %s+smooth at tet slot %d in pass %d: %s",
+                                                     OpName(smoothed.op.op), t, pass, s.message()));
+        for (int i = 0; i < smoothed.op.n_vol; ++i)
+          budget.Apply(smoothed.op.vol_label[i], smoothed.op.vol_delta[i]);
+        ++counters[absl::StrCat(OpName(smoothed.op.op), "+smooth")];
+        ++done;
         continue;
       }
       ++ops;
@@ -140,6 +203,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   }
   counters["attempts"] += attempts;
   counters["skipped"] += skipped;
+  counters["smooth_trials"] += smoothed.trials;
   return absl::OkStatus();
 }
 

@@ -9,6 +9,7 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "core/topology/legality.h"
@@ -22,6 +23,9 @@ struct SweepOptions {
   int passes = 4;
   bool worst_first = false;  // visit a pass's bad tets by increasing Q instead of by slot
                              // (measured on the corpus: no better, so off)
+  // Composite operations (flip_and_smooth.h) for bad tets below this measure that no single
+  // operation improves; needs MutableMesh::EnableVertexMoves. 0: off.
+  double flip_and_smooth_threshold = 0;
 };
 
 // The legality and ranking settings of `options` for operations on `m` (mesh, interface; the
@@ -30,8 +34,9 @@ FlipContext MakeFlipContext(const MutableMesh& m, const InterfaceStructure& ifac
                             const TopologyOptions& options);
 
 // The best legal operation removing a face or an edge of tet t (Algorithm 1 steps a-c);
-// c->op == Op::kNone when there is none.
-void BestOperation(const FlipContext& ctx, int32_t t, Candidate* c);
+// c->op == Op::kNone when there is none. `all`, if given, receives every legal candidate.
+void BestOperation(const FlipContext& ctx, int32_t t, Candidate* c,
+                   std::vector<Candidate>* all = nullptr);
 
 // Runs the sweeps on `m`. Counters: one per operation name, "attempts" (bad tets examined),
 // "passes". `cancelled` is polled every few hundred bad tets; on cancellation the mesh is

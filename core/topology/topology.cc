@@ -33,6 +33,10 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   if (!(options.thin_wedge_gap >= 0 && options.thin_wedge_gap <= 0.5))
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: thin_wedge_gap %g out of range [0, 0.5]", options.thin_wedge_gap));
+  if (!(options.flip_and_smooth_threshold >= 0 && options.flip_and_smooth_threshold <= 1))
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "topology: flip_and_smooth_threshold %g out of range [0, 1]",
+        options.flip_and_smooth_threshold));
   if (!(options.max_volume_change >= 0 && options.max_volume_change <= 0.1))
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: max_volume_change %g out of range [0, 0.1]", options.max_volume_change));
@@ -59,6 +63,7 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
       mesh, options.dihedral_measure ? topology::FlipMeasure::kQDihedral : topology::FlipMeasure::kQ);
   if (!built.ok()) return built.status();
   topology::MutableMesh& m = *built;
+  if (options.flip_and_smooth_threshold > 0) m.EnableVertexMoves(&mesh.points);
   report.counters["ms_build"] = ms(t0);
   t0 = Clock::now();
 
@@ -70,6 +75,7 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   so.quality_threshold = options.quality_threshold;
   so.passes = options.passes;
   so.worst_first = options.worst_first;
+  so.flip_and_smooth_threshold = options.flip_and_smooth_threshold;
   absl::Status s = topology::RunSweeps(m, ctx, budget, so, cancelled, report.counters);
   report.counters["ms_sweeps"] = ms(t0);
   t0 = Clock::now();

@@ -44,6 +44,10 @@ struct TopologyOptions {
   // Interface and boundary operations (which spend the volume budget) are tried only for tets
   // whose measure is below this (<= quality_threshold).
   double surface_threshold = 0.3;
+  // Composite operations (flip_and_smooth.h): for a tet below this measure that no single
+  // operation improves, an operation followed by moving one interior vertex of its new tets to
+  // its max-min position (0: off; interior vertices then never move).
+  double flip_and_smooth_threshold = 0.3;
   double max_volume_change = 1e-3; // per label, relative to its input volume: budget for the net
                                    // volume moved by interface / boundary flips (thin wedges)
   int threads = 0;                 // 0 = all; the result does not depend on it (sequential)
@@ -53,7 +57,8 @@ struct TopologyReport {
   // Operations done: "flip23", "flip32", "flip44", "flip22", "edge_removal",
   // "interface_edge_removal", "boundary_edge_removal", "interface_sliver_removal" (a flat tet
   // between two coplanar interface triangles given to the other label), "boundary_sliver_removal"
-  // (a flat tet with two coplanar exterior faces deleted), "multi_face_removal"; "attempts" (bad tets examined),
+  // (a flat tet with two coplanar exterior faces deleted), "multi_face_removal"; "<op>+smooth" (composite: the operation, then one interior vertex
+  // moved); "attempts" (bad tets examined),
   // "skipped" (bad tets not re-examined: nothing changed at their vertices since they were
   // examined in vain), "passes" (sweeps run), "tets_before", "tets_after"; "ms_build", "ms_sweeps",
   // "ms_compact": milliseconds spent building the adjacency, in the sweeps, writing back.
@@ -62,8 +67,10 @@ struct TopologyReport {
   std::map<int32_t, double> volume_change;
 };
 
-// Improves `mesh` in place: tets are replaced, labels kept per region, vertex positions and
-// count untouched, no tet inverted, no curve or corner edge flipped, interface triangles replaced
+// Improves `mesh` in place: tets are replaced, labels kept per region, the vertex count
+// untouched and every position but those of interior vertices moved by composite operations
+// (flip_and_smooth_threshold; moving an interior vertex inside its star changes no volume and
+// no interface), no tet inverted, no curve or corner edge flipped, interface triangles replaced
 // only by coplanar ones of the same patch. `iface` is the structure of `mesh` on entry (its
 // triangle lists go stale on return; vertex classes and curves stay valid).
 // `cancelled` is polled at least once a second. `neighbors_out`, if given, receives the face

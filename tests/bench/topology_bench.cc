@@ -3,6 +3,9 @@
 //   topology_bench IN|grid:N [OUT] [--passes N] [--threshold Q] [--coplanar DEG] [--budget REL]
 //                  [--no-edge-removal] [--no-interface-flips] [--feature DEG] [--q-measure]
 //                  [--worst-first] [--thin-angle DEG] [--thin-gap FRACTION] [--worst K]
+//                  [--smooth-threshold M]
+// --smooth-threshold: composite operations (an operation, then one interior vertex moved) for
+// tets below measure M (0: off, vertices never move).
 // --q-measure ranks by Liu-Joe Q alone (the paper); --worst K lists the K worst tets left, with
 // their vertex classes, interface faces, edge rings and the best operation found for each
 // (run it with --passes 0 on a finished `tetflow improve` output to see what is left).
@@ -108,6 +111,7 @@ int main(int argc, char** argv) {
     else if (a == "--thin-angle") o.thin_wedge_angle_deg = next();
     else if (a == "--thin-gap") o.thin_wedge_gap = next();
     else if (a == "--worst") worst = static_cast<int>(next());
+    else if (a == "--smooth-threshold") o.flip_and_smooth_threshold = next();
     else if (in.empty()) in = a;
     else out = a;
   }
