@@ -1,6 +1,7 @@
 #include "core/geometry/original_interface.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 
 namespace tetflow {
@@ -48,6 +49,25 @@ OriginalInterface::OriginalInterface(const std::vector<Vec3>& points, const Inte
   std::vector<int64_t> fill(vtri_offsets_.begin(), vtri_offsets_.end() - 1);
   for (int32_t t = 0; t < int32_t(triangles_.size()); ++t)
     for (int32_t v : triangles_[t]) vtri_[fill[v]++] = t;
+  // The walk's data laid out for it (its cost is memory latency): per vertex, its fan as
+  // consecutive records with each triangle's bounding sphere (centroid and largest corner
+  // distance, padded by 1e-9 of the coordinates' magnitude so that a skipped triangle is
+  // farther than the best by more than any rounding of the distances compared) and patch; per
+  // triangle, its corners' indices and positions in one record.
+  tri_.resize(triangles_.size());
+  for (size_t t = 0; t < triangles_.size(); ++t) {
+    const Tri& tr = triangles_[t];
+    for (int k = 0; k < 3; ++k) tri_[t].v[k] = tr[k], tri_[t].p[k] = points_[tr[k]];
+  }
+  fan_.resize(vtri_.size());
+  for (size_t k = 0; k < vtri_.size(); ++k) {
+    const int32_t t = vtri_[k];
+    const Tri& tr = triangles_[t];
+    const Vec3 c = (points_[tr[0]] + points_[tr[1]] + points_[tr[2]]) / 3.0;
+    double r = 0;
+    for (int32_t u : tr) r = std::max(r, (points_[u] - c).norm());
+    fan_[k] = {{c.x(), c.y(), c.z()}, r + 1e-9 * (c.lpNorm<Eigen::Infinity>() + r), t, triangle_patch_[t]};
+  }
   vertex_curve_pos_.assign(n, -1);
   for (const auto& c : curves_)
     for (size_t k = 0; k < c.vertices.size(); ++k)
@@ -73,8 +93,8 @@ template <typename Stop>
 double OriginalInterface::WalkPatch(int32_t patch, const Vec3& p, int32_t* hint, Vec3* point,
                                     const Stop& stop) const {
   int32_t best = *hint;
-  const Tri& t0 = triangles_[best];
-  Vec3 best_point = ClosestPointOnTriangle(p, points_[t0[0]], points_[t0[1]], points_[t0[2]]);
+  const TriRecord& t0 = tri_[best];
+  Vec3 best_point = ClosestPointOnTriangle(p, t0.p[0], t0.p[1], t0.p[2]);
   double best_d = (best_point - p).squaredNorm();
   if (stop(best_d)) {
     *point = best_point;
@@ -86,21 +106,28 @@ double OriginalInterface::WalkPatch(int32_t patch, const Vec3& p, int32_t* hint,
   int32_t seen[kSeen];
   int nseen = 0;
   seen[nseen++] = best;
+  double best_r = std::sqrt(best_d);
   for (int round = 0; round < 16; ++round) {
     const int32_t start = best;
-    for (int32_t corner : triangles_[start])
+    for (int32_t corner : tri_[start].v)
       for (int64_t k = vtri_offsets_[corner]; k < vtri_offsets_[corner + 1]; ++k) {
-        const int32_t t = vtri_[k];
-        if (t == start || triangle_patch_[t] != patch) continue;
+        const FanRecord& f = fan_[k];
+        const int32_t t = f.t;
+        if (t == start || f.patch != patch) continue;
         bool done = false;
         for (int j = 0; j < nseen && !done; ++j) done = seen[j] == t;
         if (done) continue;
         if (nseen < kSeen) seen[nseen++] = t;
-        const Tri& tr = triangles_[t];
-        const Vec3 q = ClosestPointOnTriangle(p, points_[tr[0]], points_[tr[1]], points_[tr[2]]);
+        // A triangle whose bounding sphere is farther than the best cannot be as close (best_d
+        // only decreases: it stays skipped).
+        const double dx = p.x() - f.c[0], dy = p.y() - f.c[1], dz = p.z() - f.c[2];
+        const double reach = f.r + best_r;
+        if (dx * dx + dy * dy + dz * dz > reach * reach) continue;
+        const TriRecord& tr = tri_[t];
+        const Vec3 q = ClosestPointOnTriangle(p, tr.p[0], tr.p[1], tr.p[2]);
         const double d = (q - p).squaredNorm();
         if (d < best_d || (d == best_d && t < best)) {
-          best_d = d, best = t, best_point = q;
+          best_d = d, best = t, best_point = q, best_r = std::sqrt(d);
           if (stop(best_d)) {
             *hint = best;
             *point = best_point;

@@ -51,6 +51,17 @@ class OriginalInterface {
   std::vector<int64_t> vtri_offsets_;
   std::vector<int32_t> vtri_;
   std::vector<InterfaceStructure::Curve> curves_;
+  struct TriRecord {  // a triangle's corners
+    int32_t v[3];
+    Vec3 p[3];
+  };
+  struct FanRecord {  // one triangle of a vertex's fan: bounding sphere, index, patch
+    double c[3];
+    double r;
+    int32_t t, patch;
+  };
+  std::vector<TriRecord> tri_;
+  std::vector<FanRecord> fan_;  // indexed like vtri_
   std::vector<int32_t> vertex_curve_pos_;  // index of the vertex in its curve's list, or -1
   std::vector<int32_t> vertex_curve_;
 };
