@@ -327,7 +327,11 @@ bool ForEachColoured(GeomContext& ctx, const std::function<bool(int32_t)>& want,
     for (int32_t v : colour)
       if (want(v)) list.push_back(v);
     const int64_t n = int64_t(list.size());
-#pragma omp parallel for schedule(static) num_threads(ctx.threads) if (n > 256)
+    // Dynamic chunks: a vertex's cost varies tenfold (interface vertices walk the original
+    // interface, converged ones stop early) and a colour's list is in vertex order, where such
+    // vertices cluster. The vertices of a colour share no element: any schedule gives the same
+    // result.
+#pragma omp parallel for schedule(dynamic, 8) num_threads(ctx.threads) if (n > 32)
     for (int64_t k = 0; k < n; ++k) fn(list[k]);
   }
   return true;
