@@ -59,6 +59,7 @@ struct Star {
   std::vector<uint8_t> slot;           // local index of v in each tet
   std::vector<double> q, q_try;        // measure per tet: current, last trial
   std::vector<Vec3> g;                 // gradient scratch
+  std::vector<int32_t> order;          // local tets, lowest measure first (at Gather)
   double worst = 1, energy = 0;
   int bad = 0;
   int size() const { return int(tet.size()); }
@@ -84,6 +85,14 @@ void Gather(const GeomContext& ctx, int32_t v, const std::vector<double>& tq, St
     s.bad += s.q[k] < kBadQuality;
     s.energy += TetEnergy(s.q[k]);
   }
+  // Trials are refused as soon as one tet falls below what the move must beat: the tets lowest
+  // now are the likeliest to, so Evaluate measures them first (insertion sort: n is ~20).
+  s.order.resize(n);
+  for (int k = 0; k < n; ++k) {
+    int j = k;
+    for (; j > 0 && s.q[s.order[j - 1]] > s.q[k]; --j) s.order[j] = s.order[j - 1];
+    s.order[j] = k;
+  }
 }
 
 struct Trial {
@@ -94,9 +103,11 @@ struct Trial {
 // Evaluates the star with v at x into s.q_try. Returns false when a tet would be inverted (or its
 // orientation is uncertain) or its measure falls below `reject_below` (checked tet by tet: most
 // refused trials stop early).
+// The tets are measured in s.order (lowest first: refusals come early); the energy is then
+// summed in star order, so that the result does not depend on the order of measuring.
 bool Evaluate(Star& s, const Vec3& x, TetMeasure measure, double reject_below, Trial* t) {
   *t = Trial{};
-  for (int k = 0; k < s.size(); ++k) {
+  for (int k : s.order) {
     std::array<Vec3, 4> c = s.p[k];
     c[s.slot[k]] = x;
     if (CertainOrientation(c[0], c[1], c[2], c[3]) <= 0) return false;
@@ -106,8 +117,8 @@ bool Evaluate(Star& s, const Vec3& x, TetMeasure measure, double reject_below, T
     s.q_try[k] = m;
     t->worst = std::min(t->worst, m);
     t->bad += m < kBadQuality;
-    t->energy += TetEnergy(m);
   }
+  for (int k = 0; k < s.size(); ++k) t->energy += TetEnergy(s.q_try[k]);
   return true;
 }
 
