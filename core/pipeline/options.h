@@ -46,6 +46,8 @@ struct ImproveOptions {
   bool interior_move_interface = true;   // the quality step also slides surface/curve vertices
   double interior_target_quality = 0.6;  // vertices whose worst incident Q is above are skipped
   double quality_floor = 0.3;            // fairing/regularization never push a vertex's worst Q below min(this, its current worst)
+  bool polish = true;                    // after the rounds: max-min on min(Q, dihedral score) around the worst tets
+  double polish_target = 0.35;           // ... on vertices with a tet whose min(Q, dihedral score) is below this
 
   // --- topological steps (paper §3.6)
   bool topology = true;

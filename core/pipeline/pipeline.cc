@@ -317,6 +317,17 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     prev_qmin = stats.q_min;
     prev_bad = stats.q_bins[0];
   }
+  // Polish: the worst tets left, judged by what users judge (the smallest and largest dihedral
+  // angles as well as Q): the max-min step with the q+dihedral measure, only on the vertices of
+  // tets scoring below polish_target (on poly52_medium a few thousand vertices, about 1 s).
+  if (ok && !surface_only && options.polish && options.interior_smoothing && !ctx.cancelled()) {
+    InteriorOptions po = io;
+    po.objective = "worst";
+    po.measure = "q+dihedral";
+    po.target_quality = options.polish_target;
+    po.iterations = 8;
+    run_step("polish", result.iterations, [&] { return InteriorSmoothing(ctx, po); });
+  }
   if (ctx.cancelled()) return absl::CancelledError("Improve: cancelled; the mesh is valid but partly improved");
   // Where the worst tets are: the classes of the vertices of the 50 worst (diagnostics).
   StepOutcome diag;

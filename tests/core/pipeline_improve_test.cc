@@ -6,6 +6,7 @@
 #include <random>
 
 #include "core/geometry/original_interface.h"
+#include "core/geometry/tet_measure.h"
 #include "core/interfaces/interface_structure.h"
 #include "core/mesh/example_meshes.h"
 #include "core/mesh/orientation.h"
@@ -51,8 +52,9 @@ TEST(Improve, ReportsEveryStepInThePapersOrder) {
   ASSERT_TRUE(r.ok()) << r.status();
   const std::vector<std::string> round = {"curve_fairing", "curve_regularization", "patch_fairing",
                                           "patch_regularization", "interior_smoothing"};
-  ASSERT_EQ(reports.size(), 2 + 2 * round.size());
+  ASSERT_EQ(reports.size(), 3 + 2 * round.size());
   EXPECT_EQ(reports.front().step, "input");
+  EXPECT_EQ(reports[reports.size() - 2].step, "polish");
   EXPECT_EQ(reports.back().step, "final");
   for (size_t k = 0; k < 2 * round.size(); ++k) {
     const StepReport& s = reports[1 + k];
@@ -67,6 +69,72 @@ TEST(Improve, ReportsEveryStepInThePapersOrder) {
   // Fairing may trade quality above the floor for smoothness, never below it.
   EXPECT_GE(r->final.q_min, std::min(r->initial.q_min, o.quality_floor));
   EXPECT_EQ(r->steps, int(reports.size()));
+}
+
+// min over tets of min(Q, dihedral score): what the polish raises.
+double WorstQDihedral(const SegmentedMesh& m) {
+  double w = 1e300;
+  for (const Tet& t : m.tets) {
+    const Vec3* q[4] = {&m.points[t[0]], &m.points[t[1]], &m.points[t[2]], &m.points[t[3]]};
+    w = std::min(w, MeasureTet(TetMeasure::kQDihedral, q));
+  }
+  return w;
+}
+
+TEST(Improve, PolishRaisesTheWorstOfQAndDihedralsAndOnlyTouchesVerticesOfPoorTets) {
+  // Interior smoothing on Q alone leaves tets that are fine by Q and poor by angle; the polish
+  // (max-min on min(Q, dihedral score)) must not lower that worst and must move only vertices
+  // of tets scoring below its target.
+  SegmentedMesh m = Jittered(6, [](int i, int j, int) { return i + j < 6 ? 1 : 2; }, 3);
+  for (auto& p : m.points)  // squash: flat tets with small dihedral angles everywhere
+    p.z() *= 0.3;
+  ImproveOptions o;
+  o.topology = false;
+  o.outer_iterations = 1;
+  o.polish_target = 0.3;
+  double before = -1, after = -1;
+  std::vector<Vec3> pts_before;
+  std::vector<double> worst_at_vertex;
+  auto r = Improve(m, o, [&](const StepReport& s) {
+    if (s.step == "interior_smoothing") {
+      before = WorstQDihedral(m);
+      pts_before = m.points;
+      worst_at_vertex.assign(m.points.size(), 1e300);
+      for (const Tet& t : m.tets) {
+        const Vec3* q[4] = {&m.points[t[0]], &m.points[t[1]], &m.points[t[2]], &m.points[t[3]]};
+        const double x = MeasureTet(TetMeasure::kQDihedral, q);
+        for (int32_t v : t) worst_at_vertex[v] = std::min(worst_at_vertex[v], x);
+      }
+    }
+    if (s.step == "polish") after = WorstQDihedral(m);
+  });
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_GT(before, 0);
+  ASSERT_GT(after, 0);
+  EXPECT_GE(after, before);
+  std::printf("worst min(Q, dihedral score): %.4f before the polish, %.4f after\n", before, after);
+  EXPECT_EQ(r->final.inverted, 0);
+  // It starts from the vertices of poor tets: one that is far from all of them (no poor tet
+  // within two rings) never moves; and it found work on this grid.
+  int moved = 0, far_moved = 0;
+  std::vector<char> near(m.points.size(), 0);
+  for (int ring = 0; ring < 3; ++ring) {
+    std::vector<char> next = near;
+    for (const Tet& t : m.tets) {
+      bool hit = false;
+      for (int32_t v : t) hit |= ring == 0 ? worst_at_vertex[v] < o.polish_target : near[v] != 0;
+      if (hit)
+        for (int32_t v : t) next[v] = 1;
+    }
+    near.swap(next);
+  }
+  for (size_t v = 0; v < m.points.size(); ++v) {
+    if (m.points[v] == pts_before[v]) continue;
+    ++moved;
+    far_moved += !near[v];
+  }
+  EXPECT_GT(moved, 0) << "the polish found nothing to do on a squashed grid";
+  EXPECT_EQ(far_moved, 0);
 }
 
 TEST(Improve, FairsAStaircaseBallAndKeepsItsVolume) {
