@@ -1,6 +1,7 @@
 // §3.2: curve regularization by the tangential L2-gradient flow of the edge-length energy.
 #include <cmath>
 
+#include "core/geometry/refusal_memo.h"
 #include "core/geometry/steps.h"
 
 namespace tetflow {
@@ -10,8 +11,9 @@ StepOutcome CurveRegularization(GeomContext& ctx, int iterations, double step, b
   auto& pts = ctx.mesh->points;
   const std::vector<Vec3> start = pts;
   std::vector<Vec3> disp(pts.size(), Vec3::Zero());
-  std::vector<char> has(pts.size(), 0), ok(pts.size(), 0);
-  int64_t moved_count = 0, rejected = 0;
+  std::vector<char> has(pts.size(), 0), ok(pts.size(), 0), skipped(pts.size(), 0);
+  int64_t moved_count = 0, rejected = 0, remembered = 0;
+  RefusalMemo memo(ctx);
   for (int it = 0; it < iterations; ++it) {
     for (size_t c = 0; c < ctx.original.num_curves(); ++c) {
       const auto& cv = ctx.original.curve_vertices(int32_t(c));
@@ -49,17 +51,25 @@ StepOutcome CurveRegularization(GeomContext& ctx, int iterations, double step, b
     }
     if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },
                          [&](int32_t v) {
+                           if (memo.Refused(ctx, v, disp[v], it)) {
+                             ok[v] = 0, skipped[v] = 1;
+                             return;
+                           }
                            ok[v] = TryMove(ctx, v, disp[v], Constraint::kProjectKeepVolume, Acceptance::kFloor) > 0;
+                           memo.Record(v, disp[v], it, ok[v] != 0);
                          })) {
       out.cancelled = true;
       break;
     }
     for (size_t v = 0; v < pts.size(); ++v)
       if (has[v]) ok[v] ? ++moved_count : ++rejected;
+    for (size_t v = 0; v < pts.size(); ++v) remembered += skipped[v];
     std::fill(has.begin(), has.end(), 0);
+    std::fill(skipped.begin(), skipped.end(), 0);
   }
   out.counters["curve_moves"] = moved_count;
   out.counters["curve_moves_rejected"] = rejected;
+  out.counters["curve_refusals_remembered"] = remembered;  // of the rejected: not tried again
   out.max_displacement = MaxDisplacement(start, pts);
   return out;
 }

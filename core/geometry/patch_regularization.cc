@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 
+#include "core/geometry/refusal_memo.h"
 #include "core/geometry/steps.h"
 
 namespace tetflow {
@@ -49,8 +50,9 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
   const std::vector<Vec3> start = pts;
   const size_t n = pts.size();
   std::vector<Vec3> disp(n, Vec3::Zero());
-  std::vector<char> has(n, 0), ok(n, 0);
-  int64_t moved = 0, rejected = 0;
+  std::vector<char> has(n, 0), ok(n, 0), skipped(n, 0);
+  int64_t moved = 0, rejected = 0, remembered = 0;
+  RefusalMemo memo(ctx);
   constexpr double kEquilateral = 1.5196713713031853;  // 2 / 3^(1/4)
   for (int it = 0; it < iterations; ++it) {
     // Global h per patch: 2 / 3^(1/4) sqrt(A / m), updated every iteration.
@@ -104,17 +106,25 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
     }
     if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },
                          [&](int32_t v) {
+                           if (memo.Refused(ctx, v, disp[v], it)) {
+                             ok[v] = 0, skipped[v] = 1;
+                             return;
+                           }
                            ok[v] = TryMove(ctx, v, disp[v], Constraint::kProjectKeepVolume, Acceptance::kFloor) > 0;
+                           memo.Record(v, disp[v], it, ok[v] != 0);
                          })) {
       out.cancelled = true;
       break;
     }
     for (size_t v = 0; v < n; ++v)
       if (has[v]) ok[v] ? ++moved : ++rejected;
+    for (size_t v = 0; v < n; ++v) remembered += skipped[v];
     std::fill(has.begin(), has.end(), 0);
+    std::fill(skipped.begin(), skipped.end(), 0);
   }
   out.counters["surface_moves"] = moved;
   out.counters["surface_moves_rejected"] = rejected;
+  out.counters["surface_refusals_remembered"] = remembered;  // of the rejected: not tried again
   out.max_displacement = MaxDisplacement(start, pts);
   return out;
 }
