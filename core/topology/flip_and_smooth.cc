@@ -85,6 +85,7 @@ bool BestFlipAndSmooth(const FlipContext& ctx, const std::vector<Candidate>& all
     if (!(pr.bound > need)) break;
     const Candidate& c = all[pr.candidate];
     if (!StarAfter(m, c, pr.vertex, &star)) continue;
+
     Vec3 pos;
     ++out->trials;
     const double f = MaxMinVertexPosition(m.points(), pr.vertex, star.data(),

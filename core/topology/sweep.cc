@@ -132,7 +132,14 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<Candidate> all;
   std::vector<int32_t> star;
   SmoothedCandidate smoothed;
-  for (int pass = 1; pass <= options.passes; ++pass) {
+  // Composites (costly) only once the single operations have done what they can: after the
+  // plain passes end (nothing done, or the pass limit), up to `passes` more passes with them.
+  const bool with_composites = options.flip_and_smooth_threshold > 0;
+  bool composite_phase = false;
+  int composite_passes = 0;
+  for (int pass = 1; pass <= options.passes || (composite_phase && composite_passes < options.passes);
+       ++pass) {
+    if (composite_phase) ++composite_passes;
     int64_t done = 0;
     // This pass's bad tets, worst first (ties by slot): the worst tet gets the first choice
     // of the operations around it.
@@ -153,14 +160,14 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
           continue;
         }
       }
-      if ((attempts++ & 63) == 0 && cancelled && cancelled()) {
+      // (Every 16 bad tets once composites are tried: each may cost some ms.)
+      if ((attempts++ & (composite_phase ? 15 : 63)) == 0 && cancelled && cancelled()) {
         counters["attempts"] += attempts;
         counters["skipped"] += skipped;
         return absl::CancelledError(
             absl::StrFormat("topology: cancelled in pass %d at tet slot %d", pass, t));
       }
-      const bool composite = options.flip_and_smooth_threshold > 0 &&
-                             m.quality(t) < options.flip_and_smooth_threshold;
+      const bool composite = composite_phase && m.quality(t) < options.flip_and_smooth_threshold;
       BestOperation(ctx, t, &best, composite ? &all : nullptr);
       if (best.op == Op::kNone || !(best.min_q > m.quality(t))) {
         // No single operation lifts t: an operation followed by moving one of its interior
@@ -199,6 +206,12 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
       ++done;
     }
     counters["passes"] = pass;
+    const bool plain_over = !composite_phase && (done == 0 || pass >= options.passes);
+    if (plain_over && with_composites) {
+      composite_phase = true;  // every bad tet gets evaluated again, with composites
+      std::fill(tried_at.begin(), tried_at.end(), -1);
+      continue;
+    }
     if (done == 0) break;
   }
   counters["attempts"] += attempts;

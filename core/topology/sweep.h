@@ -1,8 +1,10 @@
 // Algorithm 1 of the paper (face swapping), extended with edge removal: for every tet with
 // Q < epsilon, in slot order, evaluate every legal operation that removes one of its faces or
 // edges and apply the one whose worst new tet is best, if that beats the tet's Q. Repeated
-// until a pass changes nothing or the pass limit. Sequential and in a fixed order, hence
-// deterministic whatever the thread count.
+// until a pass changes nothing or the pass limit; then, with composites on, up to as many
+// passes again where a bad tet that no single operation lifts may get a composite
+// (flip_and_smooth.h). Sequential and in a fixed order, hence deterministic whatever the
+// thread count.
 #pragma once
 
 #include <cstdint>
@@ -24,7 +26,7 @@ struct SweepOptions {
   bool worst_first = false;  // visit a pass's bad tets by increasing Q instead of by slot
                              // (measured on the corpus: no better, so off)
   // Composite operations (flip_and_smooth.h) for bad tets below this measure that no single
-  // operation improves; needs MutableMesh::EnableVertexMoves. 0: off.
+  // operation improves, after the plain passes; needs MutableMesh::EnableVertexMoves. 0: off.
   double flip_and_smooth_threshold = 0;
 };
 

@@ -46,8 +46,12 @@ struct TopologyOptions {
   double surface_threshold = 0.3;
   // Composite operations (flip_and_smooth.h): for a tet below this measure that no single
   // operation improves, an operation followed by moving one interior vertex of its new tets to
-  // its max-min position (0: off; interior vertices then never move).
-  double flip_and_smooth_threshold = 0.3;
+  // its max-min position (0: off; interior vertices then never move). Tried once the single
+  // operations' passes are over. 0.22, the tets the targets judge (Q 0.2; a 12 or 160 deg
+  // dihedral scores 0.2205), measured with the full pipeline on tetgen_regions_small: off
+  // 11.26..153.57 deg, Qmin 0.175, 6 tets Q<0.2, 3.0 s user; 0.22 13.17..148.34, 0.226, 0,
+  // 3.9 s; 0.3 13.54..156.09, 0.232, 0, 10.6 s (the cost is the vertex placements tried).
+  double flip_and_smooth_threshold = 0.22;
   double max_volume_change = 1e-3; // per label, relative to its input volume: budget for the net
                                    // volume moved by interface / boundary flips (thin wedges)
   int threads = 0;                 // 0 = all; the result does not depend on it (sequential)

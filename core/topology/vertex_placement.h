@@ -17,7 +17,9 @@ namespace tetflow::topology {
 // minimum taken; the step (at most 1/4 of the mean distance from v to the other vertices)
 // doubled after a success and halved when no direction succeeds, down to 1e-3 of that
 // distance (at most `max_iter` steps). The search gives up after 5 steps when twice their
-// gain would still leave the minimum below `want` (the caller needs at least that). Writes the position to *pos and returns the minimum there; every tet is certainly
+// gain would still leave the minimum below `want` (the caller needs at least that), and after
+// 15 when their gain once more would. It first runs over the tets within 0.3 of the worst at
+// the start only, and again over all when one of the others ends below the minimum found. Writes the position to *pos and returns the minimum there; every tet is certainly
 // positive there (CertainOrientation), else the start is kept. kRefused when a tet is not
 // certainly positive at the start.
 double MaxMinVertexPosition(const std::vector<Vec3>& points, int32_t v, const Tet* tets, int n,
