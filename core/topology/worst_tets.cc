@@ -9,6 +9,7 @@
 #include "absl/strings/str_format.h"
 #include "core/quality/tet_quality.h"
 #include "core/topology/edge_ring.h"
+#include "core/topology/flip_and_smooth.h"
 #include "core/topology/legality.h"
 #include "core/topology/mutable_mesh.h"
 #include "core/topology/sweep.h"
@@ -33,6 +34,7 @@ absl::StatusOr<std::string> DescribeWorstTets(const SegmentedMesh& mesh,
   std::partial_sort(order.begin(), order.begin() + k, order.end());
   static const char kClass[] = "iscf";
   std::map<std::string, int> tally;
+  std::vector<Candidate> all;
   std::string out;
   const auto& p = m.points();
   for (size_t i = 0; i < k; ++i) {
@@ -72,14 +74,19 @@ absl::StatusOr<std::string> DescribeWorstTets(const SegmentedMesh& mesh,
                             curve ? "C" : "");
     }
     Candidate best;
-    BestOperation(ctx, t, &best);
+    BestOperation(ctx, t, &best, &all);
     const std::string op = best.op == Op::kNone ? "none" : OpName(best.op);
+    // The best composite (an operation, then one interior vertex moved), whatever it gives.
+    std::string composite = "none";
+    SmoothedCandidate sc;
+    if (BestFlipAndSmooth(ctx, all, kRefused, &sc))
+      composite = absl::StrFormat("%s+v%d %.4f", OpName(sc.op.op), sc.vertex, sc.min_q);
     absl::StrAppendFormat(&out,
                           "  tet %d L%d measure %.4f Q %.4f dih %.2f..%.2f classes %s faces%s "
-                          "edges%s best %s %.4f\n",
+                          "edges%s best %s %.4f composite %s\n",
                           t, m.label(t), m.quality(t), LiuJoeQ(p[v[0]], p[v[1]], p[v[2]], p[v[3]]),
                           dih.min * 180 / M_PI, dih.max * 180 / M_PI, classes, faces, edges, op,
-                          best.op == Op::kNone ? 0.0 : best.min_q);
+                          best.op == Op::kNone ? 0.0 : best.min_q, composite);
     ++tally[absl::StrCat(n_nonint, " non-interior vertices, ", n_iface_faces, " interface faces")];
   }
   for (const auto& [what, n] : tally) absl::StrAppendFormat(&out, "  %4d x %s\n", n, what);

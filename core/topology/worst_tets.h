@@ -1,7 +1,8 @@
 // Diagnostics: the worst tets of a mesh by the flip measure, each with what decides whether an
-// operation can remove it (vertex classes, interface faces, the rings of its edges) and the best
-// operation the sweep would find. Used by topology_bench --worst to see which configurations no
-// operation fixes; not part of the engine.
+// operation can remove it (vertex classes, interface faces, the rings of its edges), the best
+// operation the sweep would find and the best composite (flip_and_smooth.h), whatever they give.
+// Used by topology_bench --worst to see which configurations no operation fixes; not part of
+// the engine.
 #pragma once
 
 #include <string>
