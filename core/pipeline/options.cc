@@ -87,6 +87,7 @@ const std::vector<Entry>& Entries() {
         B("topology", &O::topology, "flips and edge removal, §3.6"),
         I("topology_passes", &O::topology_passes, 0, 1000, "passes of Algorithm 1 per round"),
         D("flip_threshold", &O::flip_threshold, 0, 1, "epsilon of Algorithm 1: tets with Q below it are improved by reconnection"),
+        D("flip_and_smooth_threshold", &O::flip_and_smooth_threshold, 0, 1, "tets whose min(Q, dihedral score) is below this and that no single flip improves get a composite operation: a flip, edge or multi-face removal followed by moving one interior vertex of the new tets to its max-min position (0: off, the topology step then moves no vertex). 0.22 = the tets the targets judge; tetgen_regions_small: off 11.3..153.6 deg and 6 tets Q<0.2, 0.22 13.2..148.3 deg and 0 (topology 3.0 -> 3.9 s user), 0.3 13.5..156.1 and 0 (10.6 s)"),
         D("coplanar_angle", &O::coplanar_angle, 0, 30, "degrees: an interface flip may replace two triangles only when they are this close to coplanar"),
         B("edge_removal", &O::edge_removal, "remove edges by retriangulating their ring (Shewchuk)"),
         B("interface_flips", &O::interface_flips, "allow flips and edge removal on interfaces (Fig. 6)"),

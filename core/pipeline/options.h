@@ -53,6 +53,7 @@ struct ImproveOptions {
   bool topology = true;
   int topology_passes = 4;
   double flip_threshold = 0.4;       // epsilon of Algorithm 1: tets with Q below are worked on
+  double flip_and_smooth_threshold = 0.22;  // composites (operation + one interior vertex moved)
   double coplanar_angle = 3.0;       // degrees; interface flips only between triangles this flat
   bool edge_removal = true;
   bool interface_flips = true;

@@ -272,9 +272,12 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     // differs from its input class is fixed from then on.
     if (ok && !surface_only && options.topology && options.topology_passes > 0) {
       const auto t0 = Clock::now();
+      // The composite operations move interior vertices (flip_and_smooth_threshold).
+      const std::vector<Vec3> before_topology = mesh.points;
       TopologyOptions to;
       to.quality_threshold = options.flip_threshold;
       to.passes = options.topology_passes;
+      to.flip_and_smooth_threshold = options.flip_and_smooth_threshold;
       to.coplanar_angle_deg = options.coplanar_angle;
       to.edge_removal = options.edge_removal;
       to.interface_flips = options.interface_flips;
@@ -306,6 +309,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       stats = ComputeStats(mesh, &neighbors);
       StepOutcome o;
       o.counters = tr->counters;
+      o.max_displacement = MaxDisplacement(before_topology, mesh.points);
       report("topology", it, Seconds(t0, Clock::now()), &o);
       ok = !ctx.cancelled();
     }
