@@ -1,7 +1,9 @@
 #include "core/geometry/move_guard.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Eigenvalues>
 
@@ -283,16 +285,81 @@ std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& m) {
   return v;
 }
 
+namespace {
+
+// TryMove's view of the tets around v: their corners, v's slot in each, and the order of their
+// quality at v's current position (lowest first: a refused trial is refused at its first tet
+// below the floor, which is almost always one of the lowest now). Thread-local, reused.
+struct GuardStar {
+  std::vector<std::array<Vec3, 4>> p;
+  std::vector<uint8_t> slot;
+  std::vector<double> q;
+  std::vector<int32_t> order;
+};
+
+// Fills `s` for v at x and returns WorstQualityAt(ctx, v, x, valid, bad) (the same values).
+double GatherGuardStar(const GeomContext& ctx, int32_t v, GuardStar& s, bool* valid, int* bad) {
+  const auto& pts = ctx.mesh->points;
+  const auto tets = ctx.vt.of(v);
+  const int n = int(tets.size());
+  s.p.resize(n), s.slot.resize(n), s.q.resize(n), s.order.resize(n);
+  *valid = true;
+  *bad = 0;
+  double worst = 1e300;
+  for (int k = 0; k < n; ++k) {
+    const Tet& tv = ctx.mesh->tets[tets[k]];
+    for (int j = 0; j < 4; ++j) s.p[k][j] = pts[tv[j]];
+    s.slot[k] = uint8_t(LocalIndex(tv, v));
+    const auto& c = s.p[k];
+    if (CertainOrientation(c[0], c[1], c[2], c[3]) <= 0) *valid = false;
+    s.q[k] = LiuJoeQ(c[0], c[1], c[2], c[3]);
+    *bad += s.q[k] < kBadQuality;
+    worst = std::min(worst, s.q[k]);
+    int j = k;
+    for (; j > 0 && s.q[s.order[j - 1]] > s.q[k]; --j) s.order[j] = s.order[j - 1];
+    s.order[j] = k;
+  }
+  if (!*valid) return *bad = 0, -1;  // as WorstQualityAt, which stops at the inverted tet
+  return worst == 1e300 ? 1.0 : worst;
+}
+
+// WorstQualityAt(ctx, v, p, valid, bad, reject_below) over the gathered star, lowest tets
+// first; also stops (invalid) once more than `max_bad` tets are below kBadQuality.
+double ScanGuardStar(const GuardStar& s, const Vec3& p, double reject_below, int max_bad, bool* valid, int* bad) {
+  *valid = false;
+  int nbad = 0;
+  double worst = 1e300;
+  for (int k : s.order) {
+    std::array<Vec3, 4> c = s.p[k];
+    c[s.slot[k]] = p;
+    if (CertainOrientation(c[0], c[1], c[2], c[3]) <= 0) return -1;
+    const double Q = LiuJoeQ(c[0], c[1], c[2], c[3]);
+    if (Q < reject_below) return -1;
+    nbad += Q < kBadQuality;
+    if (nbad > max_bad) return -1;
+    worst = std::min(worst, Q);
+  }
+  *valid = true;
+  *bad = nbad;
+  return worst == 1e300 ? 1.0 : worst;
+}
+
+}  // namespace
+
 // Remark 1: shrink the step by 0.618 until nothing inverts (and quality stays acceptable).
 double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Acceptance a, int max_shrinks) {
   if (!ctx.movable(v)) return 0;
   const Vec3 x = ctx.mesh->points[v];
+  thread_local GuardStar star;
   bool valid0;
   int bad0 = 0;
-  const double old = WorstQualityAt(ctx, v, x, &valid0, &bad0);
+  const double old = ctx.surface_only ? WorstQualityAt(ctx, v, x, &valid0, &bad0)
+                                      : GatherGuardStar(ctx, v, star, &valid0, &bad0);
   const double required = a == Acceptance::kFloor     ? std::min(old, ctx.q_floor)
                           : a == Acceptance::kRelaxed ? 0.9 * std::min(old, ctx.q_floor)
                                                       : old;
+  // kFloor also refuses to push a tet into the lowest quality bin.
+  const int max_bad = a == Acceptance::kFloor ? bad0 : std::numeric_limits<int>::max();
   Eigen::Matrix3d vn;
   if (c == Constraint::kProjectKeepVolume && !ctx.surface_only && ctx.iface.vertex_class[v] != VertexClass::kInterior)
     vn = VolumeNeutralProjector(ctx, v);
@@ -304,10 +371,10 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
     bool valid;
     int bad = 0;
     // Every acceptance refuses a worst below `required`: the first such element ends the trial.
-    const double q = WorstQualityAt(ctx, v, p, &valid, &bad, required);
+    const double q = ctx.surface_only ? WorstQualityAt(ctx, v, p, &valid, &bad, required)
+                                      : ScanGuardStar(star, p, required, max_bad, &valid, &bad);
     if (!valid) continue;
-    // kFloor also refuses to push a tet into the lowest quality bin.
-    if (a == Acceptance::kFloor && bad > bad0) continue;
+    if (bad > max_bad) continue;
     if (a == Acceptance::kImprove ? q > required : q >= required) {
       // The triangle test is the dearest: done last, for a position that passed the rest.
       if (c == Constraint::kProjectKeepVolume && !ctx.surface_only && !TrianglesStayClose(ctx, v, p)) continue;
