@@ -112,7 +112,17 @@ bool Evaluate(Star& s, const Vec3& x, TetMeasure measure, double reject_below, T
     c[s.slot[k]] = x;
     if (CertainOrientation(c[0], c[1], c[2], c[3]) <= 0) return false;
     const Vec3* q[4] = {&c[0], &c[1], &c[2], &c[3]};
-    const double m = MeasureTet(measure, q);
+    double m;
+    if (measure == TetMeasure::kQDihedral) {
+      // min(Q, S) as MeasureTet computes it, with the dear dihedral score S skipped when Q alone
+      // already refuses the trial.
+      const double lq = LiuJoeQ(c[0], c[1], c[2], c[3]);
+      if (lq < reject_below) return false;
+      const double sd = DihedralMeasure(q);
+      m = sd < lq ? sd : lq;
+    } else {
+      m = MeasureTet(measure, q);
+    }
     if (m < reject_below) return false;
     s.q_try[k] = m;
     t->worst = std::min(t->worst, m);
