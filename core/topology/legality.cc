@@ -76,10 +76,11 @@ bool TrianglesCoplanar(const FlipContext& ctx, const SideTriangle* tris, int n) 
   return TrianglesWithinAngle(ctx, tris, n, ctx.cos_coplanar);
 }
 
-bool SurfaceChangeAllowed(const FlipContext& ctx, const SideTriangle* tris) {
-  if (TrianglesWithinAngle(ctx, tris, 4, ctx.cos_coplanar)) return true;
-  if (!(ctx.thin_wedge_gap > 0) || !TrianglesWithinAngle(ctx, tris, 4, ctx.cos_thin_wedge))
-    return false;
+namespace {
+
+// Whether the wedge (a, b, c, d) of tris[0] = (a, b, c), tris[1] = (a, b, d) is thin: the
+// distance between the lines ab and cd at most `factor` x its mean edge length.
+bool WedgeThin(const FlipContext& ctx, const SideTriangle* tris, double factor) {
   const auto& p = ctx.mesh->points();
   const Vec3 &a = p[tris[0].p], &b = p[tris[0].q], &c = p[tris[0].r], &d = p[tris[1].r];
   const double cross = (b - a).cross(d - c).norm();
@@ -87,7 +88,28 @@ bool SurfaceChangeAllowed(const FlipContext& ctx, const SideTriangle* tris) {
   const double gap = 6.0 * std::abs(SignedVolume(a, b, c, d)) / cross;
   const double mean_edge = ((b - a).norm() + (c - a).norm() + (d - a).norm() + (c - b).norm() +
                             (d - b).norm() + (d - c).norm()) / 6.0;
-  return gap <= ctx.thin_wedge_gap * mean_edge;
+  return gap <= factor * mean_edge;
+}
+
+}  // namespace
+
+bool SurfaceChangeAllowed(const FlipContext& ctx, const SideTriangle* tris) {
+  if (TrianglesWithinAngle(ctx, tris, 4, ctx.cos_coplanar)) return true;
+  if (!(ctx.thin_wedge_gap > 0) || !TrianglesWithinAngle(ctx, tris, 4, ctx.cos_thin_wedge))
+    return false;
+  return WedgeThin(ctx, tris, ctx.thin_wedge_gap);
+}
+
+bool FoldRemovalAllowed(const FlipContext& ctx, const SideTriangle* tris) {
+  if (!(ctx.thin_wedge_gap > 0)) return false;
+  // The old pair folds: no two normals within 90 degrees (cos 0) ...
+  if (TrianglesWithinAngle(ctx, tris, 2, 0.0)) return false;
+  // ... (and both are proper triangles: a degenerate one says nothing) ...
+  if (!TrianglesWithinAngle(ctx, tris, 1, 1.0) || !TrianglesWithinAngle(ctx, tris + 1, 1, 1.0))
+    return false;
+  // ... the new pair is within the thin-wedge angle, and the wedge is thin.
+  if (!TrianglesWithinAngle(ctx, tris + 2, 2, ctx.cos_thin_wedge)) return false;
+  return WedgeThin(ctx, tris, kFoldGapFactor * ctx.thin_wedge_gap);
 }
 
 bool TrianglesWithinAngle(const FlipContext& ctx, const SideTriangle* tris, int n,

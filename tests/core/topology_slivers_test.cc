@@ -137,3 +137,63 @@ TEST(BoundarySliver, DeletedWhenItsOtherFacesHaveItsLabel) {
 
 }  // namespace
 }  // namespace tetflow::topology
+
+namespace tetflow::topology {
+namespace {
+
+// A folded blade on the exterior boundary: the tet (a, b, v0, v1) = (0, 1, 2, 3) is a cap, v1
+// at height h over its face (a, b, v0) in the plane z = 0, so its exterior faces (a, b, v0) and
+// (a, b, v1) fold over each other at ab; the tets (a, v0, v1, x), (b, v0, v1, x) (x = 4, high
+// above) are behind its other faces. Deleting it leaves (a, v0, v1), (b, v0, v1) as the
+// surface: unfolded.
+SegmentedMesh FoldMesh(double h) {
+  SegmentedMesh m;
+  m.points = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0.5, 1, 0), Vec3(0.5, 0.3, h),
+              Vec3(0.5, 0.4, 4)};
+  for (Tet t : std::vector<Tet>{{0, 1, 2, 3}, {0, 2, 3, 4}, {1, 2, 3, 4}}) {
+    if (SignedVolume(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]) < 0)
+      std::swap(t[2], t[3]);
+    m.tets.push_back(t);
+  }
+  m.labels = {1, 1, 1};
+  return m;
+}
+
+TEST(BoundarySliver, FoldedBladeDeletedWhenThin) {
+  auto eval = [](double h, double gap) {
+    Ctx c(FoldMesh(h), 0.5);
+    c.ctx.cos_thin_wedge = std::cos(40.0 * M_PI / 180);
+    c.ctx.thin_wedge_gap = gap;
+    const EdgeRing ring = c.RingAB();
+    EXPECT_FALSE(ring.closed);
+    EXPECT_EQ(ring.nt, 1);
+    Candidate cand;
+    return EvalBoundarySliverRemoval(c.ctx, ring, &cand);
+  };
+  EXPECT_TRUE(eval(0.02, 0.12));   // thin: the lines ab, v0v1 0.03 apart (mean edge 0.85)
+  EXPECT_FALSE(eval(0.02, 0.0));   // thin wedges off: folds too
+  EXPECT_FALSE(eval(0.25, 0.12));  // thick: 0.36 apart, new pair 67 deg apart
+  // The coplanar / thin-wedge rule alone refuses it (the old pair is 170 deg apart).
+  {
+    Ctx c(FoldMesh(0.02), 0.5);
+    c.ctx.cos_thin_wedge = std::cos(40.0 * M_PI / 180);
+    c.ctx.thin_wedge_gap = 0.12;
+    const SideTriangle tris[4] = {{0, 1, 2, 3}, {0, 1, 3, 2}, {0, 2, 3, 1, true}, {1, 2, 3, 0, true}};
+    EXPECT_FALSE(SurfaceChangeAllowed(c.ctx, tris));
+    EXPECT_TRUE(FoldRemovalAllowed(c.ctx, tris));
+  }
+  SegmentedMesh m = FoldMesh(0.02);
+  const SegmentedMesh before = m;
+  TopologyOptions o;
+  o.max_volume_change = 0.1;  // the blade is 0.7 % of the label
+  auto r = ImproveTopology(m, {}, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->counters.at("boundary_sliver_removal"), 1);
+  ASSERT_EQ(m.tets.size(), 2u);
+  auto inv = CompareTopology(before, m, InterfaceStructure{});
+  ASSERT_TRUE(inv.ok()) << inv.status();
+  EXPECT_EQ(inv->Violations(0.1), "");
+}
+
+}  // namespace
+}  // namespace tetflow::topology
