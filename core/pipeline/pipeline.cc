@@ -321,10 +321,13 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     prev_qmin = stats.q_min;
     prev_bad = stats.q_bins[0];
   }
-  // Polish: the worst tets left, judged by what users judge (the smallest and largest dihedral
-  // angles as well as Q): the max-min step with the q+dihedral measure, only on the vertices of
-  // tets scoring below polish_target (on poly52_medium a few thousand vertices, about 1 s).
-  if (ok && !surface_only && options.polish && options.interior_smoothing && !ctx.cancelled()) {
+  // Polish: the worst tets left after the topology step, judged by what users judge (the smallest
+  // and largest dihedral angles as well as Q): the max-min step with the q+dihedral measure, only
+  // on the vertices of tets scoring below polish_target (on poly52_medium about 1 s). Not with the
+  // geometric steps alone: thousands of poor tets are left there, it takes 3-6 s on poly52_medium
+  // and trades Q for angles (min Q 0.0285 -> 0.0264) where the topology step would remove them.
+  if (ok && !surface_only && options.polish && options.topology && options.interior_smoothing &&
+      !ctx.cancelled()) {
     InteriorOptions po = io;
     po.objective = "worst";
     po.measure = "q+dihedral";

@@ -52,9 +52,8 @@ TEST(Improve, ReportsEveryStepInThePapersOrder) {
   ASSERT_TRUE(r.ok()) << r.status();
   const std::vector<std::string> round = {"curve_fairing", "curve_regularization", "patch_fairing",
                                           "patch_regularization", "interior_smoothing"};
-  ASSERT_EQ(reports.size(), 3 + 2 * round.size());
+  ASSERT_EQ(reports.size(), 2 + 2 * round.size());  // no polish without the topology step
   EXPECT_EQ(reports.front().step, "input");
-  EXPECT_EQ(reports[reports.size() - 2].step, "polish");
   EXPECT_EQ(reports.back().step, "final");
   for (size_t k = 0; k < 2 * round.size(); ++k) {
     const StepReport& s = reports[1 + k];
@@ -89,14 +88,13 @@ TEST(Improve, PolishRaisesTheWorstOfQAndDihedralsAndOnlyTouchesVerticesOfPoorTet
   for (auto& p : m.points)  // squash: flat tets with small dihedral angles everywhere
     p.z() *= 0.3;
   ImproveOptions o;
-  o.topology = false;
   o.outer_iterations = 1;
   o.polish_target = 0.3;
   double before = -1, after = -1;
   std::vector<Vec3> pts_before;
   std::vector<double> worst_at_vertex;
   auto r = Improve(m, o, [&](const StepReport& s) {
-    if (s.step == "interior_smoothing") {
+    if (s.step == "topology") {
       before = WorstQDihedral(m);
       pts_before = m.points;
       worst_at_vertex.assign(m.points.size(), 1e300);
