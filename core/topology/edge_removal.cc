@@ -138,8 +138,11 @@ bool EvalInterfaceEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Cand
                                 {a, b, d, poly1[n1 - 2]},
                                 {a, cc, d, apex, from2},
                                 {b, cc, d, apex, from2}};
-  if (!SurfaceChangeAllowed(ctx, tris)) return false;
-  c->op = n1 == 2 || n2 == 2 ? Op::kInterfaceSliverRemoval : Op::kInterfaceEdgeRemoval;
+  // A sliver half (one tet) may also unbend a bent or folded interface (SliverUnbendAllowed).
+  const bool sliver = n1 == 2 || n2 == 2;
+  if (!SurfaceChangeAllowed(ctx, tris) && !(sliver && SliverUnbendAllowed(ctx, tris)))
+    return false;
+  c->op = sliver ? Op::kInterfaceSliverRemoval : Op::kInterfaceEdgeRemoval;
   FillOld(ring, c);
   if (n1 > 2) EmitTriangulation(a, b, poly1, t1, l1, c);
   if (n2 > 2) EmitTriangulation(a, b, poly2, t2, l2, c);

@@ -100,16 +100,16 @@ bool SurfaceChangeAllowed(const FlipContext& ctx, const SideTriangle* tris) {
   return WedgeThin(ctx, tris, ctx.thin_wedge_gap);
 }
 
-bool FoldRemovalAllowed(const FlipContext& ctx, const SideTriangle* tris) {
+bool SliverUnbendAllowed(const FlipContext& ctx, const SideTriangle* tris) {
   if (!(ctx.thin_wedge_gap > 0)) return false;
-  // The old pair folds: no two normals within 90 degrees (cos 0) ...
-  if (TrianglesWithinAngle(ctx, tris, 2, 0.0)) return false;
-  // ... (and both are proper triangles: a degenerate one says nothing) ...
+  // Both old triangles proper (a degenerate one says nothing), the old pair bent past the
+  // thin-wedge angle, the new pair within it.
   if (!TrianglesWithinAngle(ctx, tris, 1, 1.0) || !TrianglesWithinAngle(ctx, tris + 1, 1, 1.0))
     return false;
-  // ... the new pair is within the thin-wedge angle, and the wedge is thin.
+  if (TrianglesWithinAngle(ctx, tris, 2, ctx.cos_thin_wedge)) return false;
   if (!TrianglesWithinAngle(ctx, tris + 2, 2, ctx.cos_thin_wedge)) return false;
-  return WedgeThin(ctx, tris, kFoldGapFactor * ctx.thin_wedge_gap);
+  const bool folded = !TrianglesWithinAngle(ctx, tris, 2, 0.0);
+  return WedgeThin(ctx, tris, (folded ? kFoldGapFactor : 1.0) * ctx.thin_wedge_gap);
 }
 
 bool TrianglesWithinAngle(const FlipContext& ctx, const SideTriangle* tris, int n,

@@ -113,15 +113,16 @@ bool TrianglesWithinAngle(const FlipContext& ctx, const SideTriangle* tris, int 
 // coplanar-only rule can touch, while the interface moves by a small fraction of h.
 bool SurfaceChangeAllowed(const FlipContext& ctx, const SideTriangle* tris);
 
-// The same replacement where the old two triangles fold back over each other: their
-// side-oriented normals make more than 90 degrees (the label is a thin blade at ab, its two
-// surface triangles there nearly on top of each other; the geometric steps' surface slides can
-// leave such a fold out of a flat sliver), the new two are within the thin-wedge angle of each
-// other and the wedge is thin: the distance between the lines ab and cd is at most
-// kFoldGapFactor x thin_wedge_gap x its mean edge length (the surface moves by at most that).
-// Removing the wedge unfolds the surface. Off when thin_wedge_gap is 0.
+// The same replacement for a sliver (a single tet between the old pair) that unbends the
+// surface: the old two triangles bend by more than the thin-wedge angle, the new two are within
+// it of each other, and the wedge is thin: the distance between the lines ab and cd is at most
+// thin_wedge_gap x its mean edge length, or kFoldGapFactor times that when the old pair folds
+// back over itself (side-oriented normals more than 90 degrees apart: the label is a thin blade
+// at ab, its two surface triangles there nearly on top of each other; the geometric steps'
+// surface slides can leave such a fold out of a flat sliver). The surface moves by at most that
+// gap and comes out less bent. Off when thin_wedge_gap is 0.
 inline constexpr double kFoldGapFactor = 2.0;
-bool FoldRemovalAllowed(const FlipContext& ctx, const SideTriangle* tris);
+bool SliverUnbendAllowed(const FlipContext& ctx, const SideTriangle* tris);
 
 // Per-label volume change of the candidate, checked against the budget. Sets c->n_vol and
 // the deltas; returns false when the budget refuses it.

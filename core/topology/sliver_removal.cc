@@ -11,8 +11,9 @@ bool EvalBoundarySliverRemoval(const FlipContext& ctx, const EdgeRing& ring, Can
   // Exterior (a, b, v0), (a, b, v1) become (a, v0, v1), (b, v0, v1); seen from inside the label.
   const SideTriangle tris[4] = {
       {a, b, v0, v1}, {a, b, v1, v0}, {a, v0, v1, b, true}, {b, v0, v1, a, true}};
-  // (A fold -- the two exterior triangles at ab on top of each other -- is unfolded too.)
-  if (!SurfaceChangeAllowed(ctx, tris) && !FoldRemovalAllowed(ctx, tris)) return false;
+  // (A bent or folded pair -- the two exterior triangles at ab on top of each other -- is
+  // unbent too.)
+  if (!SurfaceChangeAllowed(ctx, tris) && !SliverUnbendAllowed(ctx, tris)) return false;
   c->op = Op::kBoundarySliverRemoval;
   c->n_old = 1;
   c->old_tets[0] = t;

@@ -180,7 +180,7 @@ TEST(BoundarySliver, FoldedBladeDeletedWhenThin) {
     c.ctx.thin_wedge_gap = 0.12;
     const SideTriangle tris[4] = {{0, 1, 2, 3}, {0, 1, 3, 2}, {0, 2, 3, 1, true}, {1, 2, 3, 0, true}};
     EXPECT_FALSE(SurfaceChangeAllowed(c.ctx, tris));
-    EXPECT_TRUE(FoldRemovalAllowed(c.ctx, tris));
+    EXPECT_TRUE(SliverUnbendAllowed(c.ctx, tris));
   }
   SegmentedMesh m = FoldMesh(0.02);
   const SegmentedMesh before = m;
@@ -193,6 +193,47 @@ TEST(BoundarySliver, FoldedBladeDeletedWhenThin) {
   auto inv = CompareTopology(before, m, InterfaceStructure{});
   ASSERT_TRUE(inv.ok()) << inv.status();
   EXPECT_EQ(inv->Violations(0.1), "");
+}
+
+}  // namespace
+}  // namespace tetflow::topology
+
+namespace tetflow::topology {
+namespace {
+
+// A thin wedge (a, b, c, d) whose surface pair (a, b, c), (a, b, d) meets at the long edge ab
+// (a = (0, 0, -3), b = (0, 0, 3)) at an angle of theta degrees: it bends 180 - theta; the new
+// pair (a, c, d), (b, c, d) bends 2 atan(dist(ab, cd) / 3).
+struct Wedge {
+  explicit Wedge(double theta_deg, double gap) {
+    const double t = theta_deg * M_PI / 180;
+    SegmentedMesh m;
+    m.points = {Vec3(0, 0, -3), Vec3(0, 0, 3), Vec3(1, 0, 0), Vec3(std::cos(t), std::sin(t), 0)};
+    Tet tet = {0, 1, 2, 3};
+    if (SignedVolume(m.points[0], m.points[1], m.points[2], m.points[3]) < 0) std::swap(tet[2], tet[3]);
+    m.tets = {tet};
+    m.labels = {1};
+    c = std::make_unique<Ctx>(std::move(m), 0.5);
+    c->ctx.cos_thin_wedge = std::cos(40.0 * M_PI / 180);
+    c->ctx.thin_wedge_gap = gap;
+  }
+  bool Unbend() const { return SliverUnbendAllowed(c->ctx, tris); }
+  bool Thin() const { return SurfaceChangeAllowed(c->ctx, tris); }
+  const SideTriangle tris[4] = {{0, 1, 2, 3}, {0, 1, 3, 2}, {0, 2, 3, 1, true}, {1, 2, 3, 0, true}};
+  std::unique_ptr<Ctx> c;
+};
+
+TEST(SliverUnbend, BentPastTheThinWedgeAngleWhenTheNewPairIsFlatterAndTheWedgeThin) {
+  // theta 138: bends 42 deg (> 40), lines ab, cd 0.358 apart = 0.105 of the mean edge 3.42.
+  EXPECT_TRUE(Wedge(138, 0.12).Unbend());
+  EXPECT_FALSE(Wedge(138, 0.12).Thin());   // the thin-wedge rule alone refuses it
+  EXPECT_FALSE(Wedge(138, 0.10).Unbend()); // not thin enough
+  EXPECT_FALSE(Wedge(138, 0.0).Unbend());  // thin wedges off
+  // theta 145: bends 35 deg, the thin-wedge rule's case, not this one.
+  EXPECT_FALSE(Wedge(145, 0.12).Unbend());
+  EXPECT_TRUE(Wedge(145, 0.12).Thin());
+  // theta 120: bends 60 deg, lines 0.5 apart = 0.147 of the mean edge.
+  EXPECT_FALSE(Wedge(120, 0.12).Unbend());
 }
 
 }  // namespace
