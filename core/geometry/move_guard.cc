@@ -211,7 +211,35 @@ Eigen::Matrix3d VolumeNeutralProjector(const GeomContext& ctx, int32_t v) {
 // allowed vertex distance of the original patch too. Each edge midpoint is checked once (an
 // edge is shared by two triangles of the fan), each walk starts where the previous one ended and
 // stops as soon as it is within the limit.
+// Curve vertices: each interface triangle at v is judged against the input patch of one of its
+// surface vertices (a triangle with none, all on curves and corners, is left alone). A slide along
+// a curve keeps the vertex on the curve, but the triangles it pulls along may cut through a curved
+// patch: unseen CGAL polycrystal poly_g45s3 measured 0.35 h (meshq) near a triple curve without this.
+static bool CurveTrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p, double limit2) {
+  const auto& pts = ctx.mesh->points;
+  for (int32_t t : ctx.tris_of(v)) {
+    const Tri& tr = ctx.iface.triangles[t];
+    int32_t s = -1;
+    for (int32_t u : tr)
+      if (u != v && ctx.iface.vertex_class[u] == VertexClass::kSurface && ctx.orig_patch[u] >= 0) s = u;
+    if (s < 0) continue;
+    const int32_t patch = ctx.orig_patch[s];
+    int32_t hint = ctx.hint[s];
+    auto far = [&](const Vec3& y) { return !ctx.original.PatchWithin(patch, y, limit2, &hint); };
+    Vec3 c = p;
+    for (int32_t u : tr) {
+      if (u == v) continue;
+      c += pts[u];
+      if (far(0.5 * (p + pts[u]))) return false;
+    }
+    if (far(c / 3.0)) return false;
+  }
+  return true;
+}
+
 bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p) {
+  if (ctx.iface.vertex_class[v] == VertexClass::kCurve)
+    return CurveTrianglesStayClose(ctx, v, p, std::pow(1.5 * ctx.max_distance, 2));
   if (ctx.iface.vertex_class[v] != VertexClass::kSurface) return true;
   const auto& pts = ctx.mesh->points;
   const double limit2 = std::pow(1.5 * ctx.max_distance, 2);
