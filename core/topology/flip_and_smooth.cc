@@ -29,7 +29,6 @@ bool StarAfter(const MutableMesh& m, const Candidate& c, int32_t v, std::vector<
 
 namespace {
 
-
 // The interior vertices of c's new tets with the worst measure of the new tets without each
 // (the bound on what moving it can give), appended to *out as (bound, candidate, vertex).
 struct Pair {
@@ -106,37 +105,22 @@ bool EvalFlipAndSmooth(const FlipContext& ctx, const Candidate& c, double floor,
                        SmoothedCandidate* out) {
   const MutableMesh& m = *ctx.mesh;
   if (ctx.iface == nullptr || ctx.iface->vertex_class.empty() || c.n_new == 0) return false;
-  const auto& p = m.points();
-  // The distinct vertices of the new tets and the measure of each new tet.
-  std::array<int32_t, 4 * kMaxNew> verts;
-  int nv = 0;
-  std::array<double, kMaxNew> q;
-  for (int i = 0; i < c.n_new; ++i) {
-    q[i] = NewTetQuality(p, c.new_tets[i], m.measure());
-    if (q[i] == kRefused) return false;
-    for (int32_t x : c.new_tets[i])
-      if (std::find(verts.begin(), verts.begin() + nv, x) == verts.begin() + nv) verts[nv++] = x;
-  }
+  thread_local std::vector<Pair> pairs;
+  pairs.clear();
+  CollectPairs(ctx, c, 0, floor, &pairs);  // in the order of the new tets' vertices
   bool found = false;
   thread_local std::vector<Tet> star;
-  for (int k = 0; k < nv; ++k) {
-    const int32_t v = verts[k];
-    if (ctx.iface->vertex_class[v] != VertexClass::kInterior) continue;
-    double bound = 2.0;
-    for (int i = 0; i < c.n_new; ++i) {
-      const Tet& t = c.new_tets[i];
-      if (std::find(t.begin(), t.end(), v) == t.end()) bound = std::min(bound, q[i]);
-    }
+  for (const Pair& pr : pairs) {
     const double need = std::max(floor, out->min_q);
-    if (!(bound > need)) continue;
-    if (!StarAfter(m, c, v, &star)) continue;
+    if (!(pr.bound > need)) continue;
+    if (!StarAfter(m, c, pr.vertex, &star)) continue;
     Vec3 pos;
-    const double f = MaxMinVertexPosition(p, v, star.data(), static_cast<int>(star.size()),
-                                          m.measure(), &pos);
-    const double result = std::min(bound, f);
+    const double f = MaxMinVertexPosition(m.points(), pr.vertex, star.data(),
+                                          static_cast<int>(star.size()), m.measure(), &pos);
+    const double result = std::min(pr.bound, f);
     if (!(result > need)) continue;
     out->op = c;
-    out->vertex = v;
+    out->vertex = pr.vertex;
     out->pos = pos;
     out->min_q = result;
     found = true;
