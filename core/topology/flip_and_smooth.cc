@@ -61,6 +61,27 @@ void CollectPairs(const FlipContext& ctx, const Candidate& c, int index, double 
   }
 }
 
+// Moves pr.vertex to its max-min position over its star after c (MaxMinVertexPosition with
+// max_iter / want) and keeps (c, vertex, position) in *out when the result, bounded by pr.bound,
+// beats `need`. Returns whether it did. `count_trial`: add the placement to out->trials.
+bool PlaceAndKeepBest(const MutableMesh& m, const Candidate& c, const Pair& pr, double need,
+                      int max_iter, double want, bool count_trial, SmoothedCandidate* out) {
+  thread_local std::vector<Tet> star;
+  if (!StarAfter(m, c, pr.vertex, &star)) return false;
+  if (count_trial) ++out->trials;
+  Vec3 pos;
+  const double f = MaxMinVertexPosition(m.points(), pr.vertex, star.data(),
+                                        static_cast<int>(star.size()), m.measure(), &pos, max_iter,
+                                        want);
+  const double result = std::min(pr.bound, f);
+  if (!(result > need)) return false;
+  out->op = c;
+  out->vertex = pr.vertex;
+  out->pos = pos;
+  out->min_q = result;
+  return true;
+}
+
 }  // namespace
 
 bool BestFlipAndSmooth(const FlipContext& ctx, const std::vector<Candidate>& all, double floor,
@@ -78,25 +99,11 @@ bool BestFlipAndSmooth(const FlipContext& ctx, const std::vector<Candidate>& all
     return x.vertex < y.vertex;
   });
   bool found = false;
-  thread_local std::vector<Tet> star;
   for (const Pair& pr : pairs) {
     const double need = std::max(floor, out->min_q);
     if (!(pr.bound > need)) break;
-    const Candidate& c = all[pr.candidate];
-    if (!StarAfter(m, c, pr.vertex, &star)) continue;
-
-    Vec3 pos;
-    ++out->trials;
-    const double f = MaxMinVertexPosition(m.points(), pr.vertex, star.data(),
-                                          static_cast<int>(star.size()), m.measure(), &pos,
-                                          /*max_iter=*/60, /*want=*/need);
-    const double result = std::min(pr.bound, f);
-    if (!(result > need)) continue;
-    out->op = c;
-    out->vertex = pr.vertex;
-    out->pos = pos;
-    out->min_q = result;
-    found = true;
+    found |= PlaceAndKeepBest(m, all[pr.candidate], pr, need, /*max_iter=*/60, /*want=*/need,
+                              /*count_trial=*/true, out);
   }
   return found;
 }
@@ -109,21 +116,10 @@ bool EvalFlipAndSmooth(const FlipContext& ctx, const Candidate& c, double floor,
   pairs.clear();
   CollectPairs(ctx, c, 0, floor, &pairs);  // in the order of the new tets' vertices
   bool found = false;
-  thread_local std::vector<Tet> star;
   for (const Pair& pr : pairs) {
     const double need = std::max(floor, out->min_q);
     if (!(pr.bound > need)) continue;
-    if (!StarAfter(m, c, pr.vertex, &star)) continue;
-    Vec3 pos;
-    const double f = MaxMinVertexPosition(m.points(), pr.vertex, star.data(),
-                                          static_cast<int>(star.size()), m.measure(), &pos);
-    const double result = std::min(pr.bound, f);
-    if (!(result > need)) continue;
-    out->op = c;
-    out->vertex = pr.vertex;
-    out->pos = pos;
-    out->min_q = result;
-    found = true;
+    found |= PlaceAndKeepBest(m, c, pr, need, /*max_iter=*/60, /*want=*/-2.0, /*count_trial=*/false, out);
   }
   return found;
 }
