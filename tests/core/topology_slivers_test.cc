@@ -65,6 +65,21 @@ struct Ctx {
   VolumeBudget vb;
 };
 
+// The whole topology step on m (volume budget 0.1): one boundary sliver removed, two tets left,
+// and every invariant (labels, volumes, interfaces) holds.
+void ExpectOneBoundarySliverRemoval(SegmentedMesh m) {
+  const SegmentedMesh before = m;
+  TopologyOptions o;
+  o.max_volume_change = 0.1;
+  auto r = ImproveTopology(m, {}, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->counters.at("boundary_sliver_removal"), 1);
+  ASSERT_EQ(m.tets.size(), 2u);
+  auto inv = CompareTopology(before, m, InterfaceStructure{});
+  ASSERT_TRUE(inv.ok()) << inv.status();
+  EXPECT_EQ(inv->Violations(0.1), "");
+}
+
 TEST(InterfaceSliver, GivenToTheOtherLabelWhenThePairsStay) {
   SegmentedMesh m = SliverMesh(1.0, true, 1, 2, 1);
   ASSERT_LT(TetQ(m, 0), 0.05);
@@ -123,23 +138,9 @@ TEST(BoundarySliver, DeletedWhenItsOtherFacesHaveItsLabel) {
     curve.iface.curve_edges.insert(EdgeKey(0, 1));
     EXPECT_FALSE(EvalBoundarySliverRemoval(curve.ctx, curve.RingAB(), &cand));
   }
-  const SegmentedMesh before = m;
-  TopologyOptions o;
-  o.max_volume_change = 0.1;
-  auto r = ImproveTopology(m, {}, o);
-  ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_EQ(r->counters.at("boundary_sliver_removal"), 1);
-  ASSERT_EQ(m.tets.size(), 2u);
-  auto inv = CompareTopology(before, m, InterfaceStructure{});
-  ASSERT_TRUE(inv.ok()) << inv.status();
-  EXPECT_EQ(inv->Violations(0.1), "");
+  ExpectOneBoundarySliverRemoval(m);
 }
 
-}  // namespace
-}  // namespace tetflow::topology
-
-namespace tetflow::topology {
-namespace {
 
 // A folded blade on the exterior boundary: the tet (a, b, v0, v1) = (0, 1, 2, 3) is a cap, v1
 // at height h over its face (a, b, v0) in the plane z = 0, so its exterior faces (a, b, v0) and
@@ -182,24 +183,9 @@ TEST(BoundarySliver, FoldedBladeDeletedWhenThin) {
     EXPECT_FALSE(SurfaceChangeAllowed(c.ctx, tris));
     EXPECT_TRUE(SliverUnbendAllowed(c.ctx, tris));
   }
-  SegmentedMesh m = FoldMesh(0.02);
-  const SegmentedMesh before = m;
-  TopologyOptions o;
-  o.max_volume_change = 0.1;  // the blade is 0.7 % of the label
-  auto r = ImproveTopology(m, {}, o);
-  ASSERT_TRUE(r.ok()) << r.status();
-  EXPECT_EQ(r->counters.at("boundary_sliver_removal"), 1);
-  ASSERT_EQ(m.tets.size(), 2u);
-  auto inv = CompareTopology(before, m, InterfaceStructure{});
-  ASSERT_TRUE(inv.ok()) << inv.status();
-  EXPECT_EQ(inv->Violations(0.1), "");
+  ExpectOneBoundarySliverRemoval(FoldMesh(0.02));  // the blade is 0.7 % of the label
 }
 
-}  // namespace
-}  // namespace tetflow::topology
-
-namespace tetflow::topology {
-namespace {
 
 // A thin wedge (a, b, c, d) whose surface pair (a, b, c), (a, b, d) meets at the long edge ab
 // (a = (0, 0, -3), b = (0, 0, 3)) at an angle of theta degrees: it bends 180 - theta; the new
