@@ -8,7 +8,7 @@ target_link_libraries(tetflow_fake_server PUBLIC tetflow_proto gRPC::grpc++)
 target_include_directories(tetflow_fake_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 
 add_executable(client_lib_test client_lib_test.cc)
-target_link_libraries(client_lib_test PRIVATE tetflow_client tetflow_fake_server GTest::gtest_main)
+target_link_libraries(client_lib_test PRIVATE tetflow_client tetflow_fake_server tetflow_test_support GTest::gtest_main)
 add_test(NAME client_lib_test COMMAND client_lib_test)
 set_tests_properties(client_lib_test PROPERTIES LABELS client TIMEOUT 300)
 

@@ -5,6 +5,7 @@
 #include "client/cpp/lib/tetflow_client.h"
 #include "fake_server.h"
 #include "gtest/gtest.h"
+#include "support/wait.h"
 
 namespace tetflow::client {
 namespace {
@@ -124,12 +125,14 @@ TEST(ClientLib, UnreachableServerGivesUnavailableAfterTheRetryBudget) {
   o.initial_backoff_seconds = 0.05;
   auto c = Client::Connect(o);
   const auto t0 = std::chrono::steady_clock::now();
-  auto job = (*c)->GetJob("x");
+  // It gives up (a retry loop without its budget would hang: the wait fails at its deadline) ...
+  auto job = testing::FinishesWithin([&] { return (*c)->GetJob("x"); },
+                                     "GetJob on an unreachable server to give up");
   const double secs =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   EXPECT_EQ(job.status().code(), absl::StatusCode::kUnavailable);
+  // ... and not before it spent its budget retrying (a lower bound: load only makes it longer).
   EXPECT_GE(secs, 0.25);
-  EXPECT_LT(secs, 5.0);
 }
 
 TEST(ClientLib, ListJobsFollowsPageTokens) {

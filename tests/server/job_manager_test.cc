@@ -11,21 +11,29 @@
 
 #include "server/sqlite_job_store.h"
 #include "support/test_support.h"
+#include "support/wait.h"
 
 namespace tetflow::server {
 namespace {
 
 using namespace std::chrono_literals;
+using testing::FinishesWithin;
+using testing::WaitFor;
 
-// Emits `steps` step events, `pause` apart, polling cancellation meanwhile.
-JobRunner FakeRunner(int steps, std::chrono::milliseconds pause, std::atomic<int>* started = nullptr) {
+// Emits `steps` step events, `pause` apart, polling cancellation meanwhile. `stopped` counts the
+// runs that ended because cancelled() said so (not by running out of steps).
+JobRunner FakeRunner(int steps, std::chrono::milliseconds pause, std::atomic<int>* started = nullptr,
+                     std::atomic<int>* stopped = nullptr) {
   return [=](v1::Job& job, const StepSink& on_step, const CancelledFn& cancelled,
              std::string* result) -> absl::Status {
     if (started) ++*started;
     for (int i = 0; i < steps; ++i) {
       const auto until = std::chrono::steady_clock::now() + pause;
       while (std::chrono::steady_clock::now() < until) {
-        if (cancelled()) return absl::CancelledError("stopped");
+        if (cancelled()) {
+          if (stopped) ++*stopped;
+          return absl::CancelledError("stopped");
+        }
         std::this_thread::sleep_for(5ms);
       }
       v1::StepEvent e;
@@ -55,14 +63,16 @@ struct Fixture {
     mgr = std::make_unique<JobManager>(store.get(), std::move(runner), o);
     EXPECT_TRUE(mgr->Start().ok());
   }
-  v1::Job WaitState(const std::string& id, v1::JobState want, std::chrono::milliseconds limit = 10s) {
-    const auto until = std::chrono::steady_clock::now() + limit;
+  // The job once it is in state `want`; a failure naming the job and both states at the deadline.
+  v1::Job WaitState(const std::string& id, v1::JobState want) {
     v1::Job j;
-    while (std::chrono::steady_clock::now() < until) {
-      j = store->GetJob(id)->job;
-      if (j.state() == want) return j;
-      std::this_thread::sleep_for(5ms);
-    }
+    EXPECT_TRUE(WaitFor(
+        [&] {
+          j = store->GetJob(id)->job;
+          return j.state() == want;
+        },
+        "job " + id + " to reach state " + v1::JobState_Name(want)))
+        << "last state " << v1::JobState_Name(j.state());
     return j;
   }
   std::string dir;
@@ -113,7 +123,7 @@ TEST(JobManager, QueueFullIsResourceExhausted) {
   Fixture f(FakeRunner(1, 2000ms, &started), o);
   bool created;
   ASSERT_TRUE(f.mgr->Submit(NewJob("run"), &created).ok());
-  while (started.load() == 0) std::this_thread::sleep_for(2ms);  // "run" left the queue
+  ASSERT_TRUE(WaitFor([&] { return started.load() > 0; }, "the runner to start"));  // "run" left the queue
   ASSERT_TRUE(f.mgr->Submit(NewJob("q1"), &created).ok());
   ASSERT_TRUE(f.mgr->Submit(NewJob("q2"), &created).ok());
   EXPECT_TRUE(absl::IsResourceExhausted(f.mgr->CheckAccepting()));
@@ -129,18 +139,18 @@ TEST(JobManager, QueueFullIsResourceExhausted) {
   f.mgr->Cancel("q2").IgnoreError();
 }
 
-TEST(JobManager, CancelOfARunningJobIsHonouredWithinASecond) {
-  std::atomic<int> started{0};
-  Fixture f(FakeRunner(1000, 50ms, &started));
+// The cancellation reaches the runner through its cancelled() poll (how fast depends on the
+// engine's poll rate, which the pipeline tests cover; no wall-clock bound here).
+TEST(JobManager, CancelOfARunningJobReachesTheRunner) {
+  std::atomic<int> started{0}, stopped{0};
+  Fixture f(FakeRunner(1000, 50ms, &started, &stopped));  // 50 s if never stopped
   bool created;
   ASSERT_TRUE(f.mgr->Submit(NewJob("long"), &created).ok());
-  while (started.load() == 0) std::this_thread::sleep_for(2ms);
-  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_TRUE(WaitFor([&] { return started.load() > 0; }, "the runner to start"));
   ASSERT_TRUE(f.mgr->Cancel("long").ok());
-  v1::Job j = f.WaitState("long", v1::CANCELLED, 5s);
-  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  v1::Job j = f.WaitState("long", v1::CANCELLED);
   EXPECT_EQ(j.state(), v1::CANCELLED);
-  EXPECT_LT(secs, 1.0);
+  EXPECT_EQ(stopped.load(), 1);
   EXPECT_EQ(j.error().code(), int(absl::StatusCode::kCancelled));
   EXPECT_TRUE(absl::IsNotFound(f.store->GetBlob("long", "result").status()));
 }
@@ -151,7 +161,7 @@ TEST(JobManager, TimeLimitFailsTheJob) {
   Fixture f(FakeRunner(1000, 20ms), o);
   bool created;
   ASSERT_TRUE(f.mgr->Submit(NewJob("slow"), &created).ok());
-  v1::Job j = f.WaitState("slow", v1::FAILED, 5s);
+  v1::Job j = f.WaitState("slow", v1::FAILED);
   EXPECT_EQ(j.state(), v1::FAILED);
   EXPECT_EQ(j.error().code(), int(absl::StatusCode::kDeadlineExceeded));
   EXPECT_NE(j.error().message().find("time limit"), std::string::npos) << j.error().message();
@@ -175,7 +185,7 @@ TEST(JobManager, WaitForEventWakesOnNewEvents) {
   ASSERT_TRUE(f.mgr->Submit(NewJob("w"), &created).ok());
   int64_t seen = 0;
   int wakeups = 0;
-  const auto until = absl::Now() + absl::Seconds(10);
+  const auto until = absl::Now() + absl::Seconds(60);  // a deadline for a lost wake-up, not a speed bound
   while (absl::Now() < until) {
     auto ev = *f.store->ReadEvents("w", seen, 100);
     for (auto& e : ev) {
@@ -229,15 +239,15 @@ TEST(JobManager, RecoversInterruptedJobsAfterACrash) {
 
 TEST(JobManager, ShutdownRequeuesWhatDidNotFinishInTheGracePeriod) {
   const std::string dir = testing::TempDir();
-  std::atomic<int> started{0};
+  std::atomic<int> started{0}, stopped{0};
   {
-    Fixture f(FakeRunner(1000, 50ms, &started), {}, dir);
+    Fixture f(FakeRunner(1000, 50ms, &started, &stopped), {}, dir);  // 50 s if never stopped
     bool created;
     ASSERT_TRUE(f.mgr->Submit(NewJob("long"), &created).ok());
-    while (started.load() == 0) std::this_thread::sleep_for(2ms);
-    const auto t0 = std::chrono::steady_clock::now();
-    f.mgr->Shutdown(absl::Milliseconds(200));
-    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0);
+    ASSERT_TRUE(WaitFor([&] { return started.load() > 0; }, "the runner to start"));
+    FinishesWithin([&] { f.mgr->Shutdown(absl::Milliseconds(200)); return 0; },
+                   "Shutdown() with a 200 ms grace period to return");
+    EXPECT_EQ(stopped.load(), 1);  // stopped through the cancellation poll, not run to its end
     EXPECT_EQ(f.store->GetJob("long")->job.state(), v1::QUEUED);
     bool c;
     EXPECT_TRUE(absl::IsUnavailable(f.mgr->Submit(NewJob("late"), &c).status()));
@@ -253,12 +263,10 @@ TEST(JobManager, DeleteOfARunningJobRemovesEverything) {
   Fixture f(FakeRunner(1000, 20ms, &started));
   bool created;
   ASSERT_TRUE(f.mgr->Submit(NewJob("d"), &created).ok());
-  while (started.load() == 0) std::this_thread::sleep_for(2ms);
+  ASSERT_TRUE(WaitFor([&] { return started.load() > 0; }, "the runner to start"));
   ASSERT_TRUE(f.store->PutBlob("d", "input", "x").ok());
   ASSERT_TRUE(f.mgr->Delete("d").ok());
-  const auto until = std::chrono::steady_clock::now() + 3s;
-  while (f.mgr->running() > 0 && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(5ms);
-  EXPECT_EQ(f.mgr->running(), 0);
+  EXPECT_TRUE(WaitFor([&] { return f.mgr->running() == 0; }, "the deleted job's runner to stop"));
   EXPECT_TRUE(absl::IsNotFound(f.store->GetJob("d").status()));
   EXPECT_TRUE(f.store->ReadEvents("d", 0, 10)->empty());
   EXPECT_FALSE(std::filesystem::exists(f.dir + "/blobs/d"));

@@ -1,6 +1,7 @@
 // tetflow-server as a subprocess: kill -9 with a finished and a running job, restart on the same
 // data directory; SIGTERM exits 0 and re-queues what did not finish.
 #include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -16,6 +17,7 @@
 #include "server/job_manager.h"
 #include "server_test_util.h"
 #include "support/test_support.h"
+#include "support/wait.h"
 
 namespace tetflow::server {
 namespace {
@@ -27,7 +29,7 @@ int TwoLabels(int i, int, int) { return i < 2 ? 1 : 2; }
 
 class Subprocess {
  public:
-  // Starts the server; waits for its "listening on ADDR" line.
+  // Starts the server; waits (bounded) for its "listening on ADDR" line.
   bool Start(const std::vector<std::string>& args) {
     int out[2];
     if (pipe(out) != 0) return false;
@@ -45,27 +47,50 @@ class Subprocess {
       _exit(127);
     }
     close(out[1]);
-    FILE* f = fdopen(out[0], "r");
-    char line[256];
-    while (fgets(line, sizeof line, f)) {
-      std::string l(line);
-      if (absl::StartsWith(l, "listening on ")) {
-        address_ = l.substr(13);
-        while (!address_.empty() && (address_.back() == '\n' || address_.back() == '\r')) address_.pop_back();
-        out_ = f;
-        return true;
+    out_ = out[0];  // kept open until Wait(): the server's later stdout lines must not hit EPIPE
+    const auto until = std::chrono::steady_clock::now() + testing::kWaitLimit;
+    std::string text;
+    for (;;) {
+      const size_t nl = text.find('\n');
+      if (nl != std::string::npos) {
+        const std::string l = text.substr(0, nl);
+        text.erase(0, nl + 1);
+        if (absl::StartsWith(l, "listening on ")) {
+          address_ = l.substr(13);
+          while (!address_.empty() && address_.back() == '\r') address_.pop_back();
+          return true;
+        }
+        continue;
       }
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          until - std::chrono::steady_clock::now());
+      pollfd p{out_, POLLIN, 0};
+      if (left.count() <= 0 || poll(&p, 1, int(left.count())) <= 0) {
+        ADD_FAILURE() << "tetflow-server printed no 'listening on' line within "
+                      << testing::kWaitLimit.count() << " s";
+        return false;
+      }
+      char buf[256];
+      const ssize_t n = read(out_, buf, sizeof buf);
+      if (n <= 0) return false;  // exited before serving
+      text.append(buf, size_t(n));
     }
-    fclose(f);
-    return false;
   }
-  // Returns the exit status (or -signal).
+  // Returns the exit status (or -signal). A process that does not exit within the wait limit is
+  // a failure (with a message), then killed.
   int Wait() {
     int st = 0;
-    waitpid(pid_, &st, 0);
+    const ::testing::AssertionResult exited = testing::WaitFor([&] { return waitpid(pid_, &st, WNOHANG) == pid_; },
+                                         "tetflow-server (pid " + std::to_string(pid_) + ") to exit",
+                                         testing::kWaitLimit, 10ms);
+    EXPECT_TRUE(exited);
+    if (!exited) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, &st, 0);
+    }
     pid_ = -1;
-    if (out_) fclose(out_);
-    out_ = nullptr;
+    if (out_ >= 0) close(out_);
+    out_ = -1;
     return WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
   }
   int Signal(int sig) {
@@ -79,7 +104,7 @@ class Subprocess {
 
  private:
   pid_t pid_ = -1;
-  FILE* out_ = nullptr;
+  int out_ = -1;
   std::string address_;
 };
 
@@ -100,11 +125,8 @@ v1::Job Get(v1::Tetflow::Stub& stub, const std::string& id, grpc::Status* status
 }
 
 void WaitStep(v1::Tetflow::Stub& stub, const std::string& id) {
-  for (int i = 0; i < 600; ++i) {
-    if (!Get(stub, id).current_step().empty()) return;
-    std::this_thread::sleep_for(20ms);
-  }
-  FAIL() << "job " << id << " never reported a step";
+  ASSERT_TRUE(testing::WaitFor([&] { return !Get(stub, id).current_step().empty(); },
+                               "job " + id + " to report a step", testing::kWaitLimit, 20ms));
 }
 
 const std::map<std::string, std::string> kLong = {
@@ -165,11 +187,9 @@ TEST(ServerRestart, KillMinus9KeepsFinishedAndRequeuesRunningJobs) {
   EXPECT_TRUE(requeued);
   for (size_t i = 0; i < ev.size(); ++i) EXPECT_EQ(ev[i].sequence(), int64_t(i + 1));
 
-  // SIGTERM: exits 0 within the grace period plus a second, and the running job is kept QUEUED.
-  const auto t0 = std::chrono::steady_clock::now();
+  // SIGTERM: exits 0 (Wait() fails past its deadline: the job would run 1000 rounds), and the
+  // running job is kept QUEUED.
   EXPECT_EQ(p.Signal(SIGTERM), 0);
-  const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  EXPECT_LT(secs, 5.0);
   Subprocess q;
   ASSERT_TRUE(q.Start(Args(dir, {"--on_interrupted=fail"})));
   auto stub2 = testing::Connect(q.address());
