@@ -9,15 +9,20 @@ target_link_libraries(tetflow_test_support PUBLIC tetflow_core GTest::gtest GTes
 target_compile_definitions(tetflow_test_support PUBLIC
   TETFLOW_TEST_DATA="${TETFLOW_TEST_DATA}" TETFLOW_SHARED_DIR="${TETFLOW_SHARED_DIR}")
 target_include_directories(tetflow_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# GoogleTest's main plus skip reporting: exit 77 (ctest: Skipped) when tests were skipped, a failure
+# when TETFLOW_ALLOWED_SKIPS forbids the skip (support/gtest_main.cc). Every test sets
+# SKIP_RETURN_CODE 77.
+add_library(tetflow_gtest_main STATIC support/gtest_main.cc)
+target_link_libraries(tetflow_gtest_main PUBLIC GTest::gtest)
 
 function(tetflow_add_tests dir)
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cc)
   foreach(src ${srcs})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
-    target_link_libraries(${name} PRIVATE tetflow_test_support GTest::gtest_main ${ARGN})
+    target_link_libraries(${name} PRIVATE tetflow_test_support tetflow_gtest_main ${ARGN})
     add_test(NAME ${name} COMMAND ${name})
-    set_tests_properties(${name} PROPERTIES LABELS ${dir} TIMEOUT 600)
+    set_tests_properties(${name} PROPERTIES LABELS ${dir} TIMEOUT 600 SKIP_RETURN_CODE 77)
   endforeach()
 endfunction()
 
