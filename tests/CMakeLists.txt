@@ -4,7 +4,7 @@
 set(TETFLOW_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
 get_filename_component(TETFLOW_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
 
-add_library(tetflow_test_support STATIC support/test_support.cc)
+add_library(tetflow_test_support STATIC support/test_support.cc support/independent_check.cc)
 target_link_libraries(tetflow_test_support PUBLIC tetflow_core GTest::gtest GTest::gmock)
 target_compile_definitions(tetflow_test_support PUBLIC
   TETFLOW_TEST_DATA="${TETFLOW_TEST_DATA}" TETFLOW_SHARED_DIR="${TETFLOW_SHARED_DIR}")
@@ -27,6 +27,7 @@ function(tetflow_add_tests dir)
 endfunction()
 
 tetflow_add_tests(core)
+tetflow_add_tests(engine)  # default Improve() on real meshes, judged by support/independent_check
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
 endif()
