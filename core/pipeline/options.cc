@@ -1,6 +1,7 @@
 #include "core/pipeline/options.h"
 
 #include <charconv>
+#include <cmath>
 #include <variant>
 
 #include "absl/strings/ascii.h"
@@ -144,9 +145,12 @@ absl::Status SetOption(ImproveOptions& options, absl::string_view name, absl::st
           else if (v == "false" || v == "0" || v == "no" || v == "off") field = false;
           else return bad();
         } else if constexpr (std::is_same_v<T, int>) {
-          int x;
-          if (!absl::SimpleAtoi(v, &x) || x < i.min || x > i.max) return bad();
-          field = x;
+          // Parsed as a number, then range-checked, then required integral: "1e9" is refused by
+          // the range check (not as unparsable, nor by an int overflow), "1e2" is 100, "2.5" no.
+          double x;
+          if (!absl::SimpleAtod(v, &x) || !(x >= i.min && x <= i.max) || x != std::floor(x))
+            return bad();
+          field = int(x);
         } else if constexpr (std::is_same_v<T, double>) {
           double x;
           if (!absl::SimpleAtod(v, &x) || !(x >= i.min && x <= i.max)) return bad();
