@@ -28,6 +28,12 @@ endfunction()
 
 tetflow_add_tests(core)
 tetflow_add_tests(engine)  # default Improve() on real meshes, judged by support/independent_check
+# Every format both ways with meshio (Debian's /usr/bin/python3 and python3-meshio), through the CLI.
+if(TARGET tetflow)
+  add_test(NAME meshio_cross_test
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/meshio_cross_test.py $<TARGET_FILE:tetflow>)
+  set_tests_properties(meshio_cross_test PROPERTIES LABELS formats TIMEOUT 300 SKIP_RETURN_CODE 77)
+endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
 endif()
