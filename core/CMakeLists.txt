@@ -7,6 +7,7 @@ file(GLOB TETFLOW_CORE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/interfaces/*.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/geometry/*.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/topology/*.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/refinement/*.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/pipeline/*.cc)
 add_library(tetflow_core STATIC ${TETFLOW_CORE_SOURCES})
 target_include_directories(tetflow_core PUBLIC ${PROJECT_SOURCE_DIR})

@@ -56,6 +56,10 @@ const std::vector<Entry>& Entries() {
   static const std::vector<Entry>* entries = [] {
     using O = ImproveOptions;
     auto* e = new std::vector<Entry>{
+        C("mode", &O::mode, {"keep_vertices", "aggressive"}, "keep_vertices: the vertex count is kept and so is the numbering (fields map back by index). aggressive: after the keep_vertices rounds, aggressive_rounds rounds of vertex insertion (edge and face splits, in the interior and on interfaces: a new surface vertex on its patch, a new curve vertex on its curve, no label's volume changed) and vertex removal (edge contraction: interior vertices anywhere, a surface vertex onto a vertex of its patch, a curve vertex along its curve, corners never), chosen with the flips tet by tet, worst first, each kept only when it raises the worst tet where it acts; then the geometric steps and flips again. Numbering in aggressive mode: the input vertices that survive come first, in input order, then the new vertices in the order they were made; the result's statistics give the vertex count"),
+        D("max_vertex_growth", &O::max_vertex_growth, 1, 10, "aggressive mode: insertion stops when the mesh has this many times the input's vertices"),
+        I("aggressive_rounds", &O::aggressive_rounds, 0, 100, "aggressive mode: rounds of insertion and removal, each followed by the geometric steps and the flips"),
+        D("aggressive_threshold", &O::aggressive_threshold, 0, 3, "aggressive mode: tets whose targets measure min(Q / 0.3, sin(min dihedral) / sin(25 deg), sin(max dihedral) / sin(140 deg)) is below this are worked on (1: the tets that miss Q 0.3, 25 deg or 140 deg)"),
         I("outer_iterations", &O::outer_iterations, 1, 1000, "rounds of geometric then topological improvement"),
         B("stop_when_stalled", &O::stop_when_stalled, "stop early when a round no longer raises the worst quality"),
         I("threads", &O::threads, 0, 1024, "worker threads, 0 = all cores; the result is the same for any count"),

@@ -12,6 +12,13 @@
 namespace tetflow {
 
 struct ImproveOptions {
+  // --- mode: keep_vertices (the vertex count and numbering kept) | aggressive (vertices are
+  // inserted and removed, also on interfaces; see the option's doc for the numbering)
+  std::string mode = "keep_vertices";
+  double max_vertex_growth = 1.3;  // aggressive: at most this many times the input's vertices
+  int aggressive_rounds = 3;       // aggressive: rounds of insertion/removal + smoothing + flips
+  double aggressive_threshold = 1.2;  // aggressive: tets below this targets measure are worked on
+
   // --- schedule
   int outer_iterations = 6;        // geometric + topological rounds
   bool stop_when_stalled = true;   // stop early when a round no longer improves min quality

@@ -18,6 +18,7 @@
 #include "core/interfaces/staircase.h"
 #include "core/mesh/adjacency.h"
 #include "core/quality/tet_quality.h"
+#include "core/refinement/refinement.h"
 #include "core/topology/topology.h"
 
 namespace tetflow {
@@ -129,7 +130,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   GeomContext ctx = std::move(*made);
   ctx.mesh = &mesh;
   ctx.cancelled = poll;
-  const std::vector<VertexClass> input_class = ctx.iface.vertex_class;
+  // Per vertex, its class in the input (new vertices of aggressive mode: what they were made as).
+  std::vector<VertexClass> input_class = ctx.iface.vertex_class;
 
   ImproveResult result;
   QualityStats stats = ComputeStats(mesh, surface_only ? nullptr : &neighbors);
@@ -245,8 +247,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   double prev_qmin = stats.q_min;
   int64_t prev_bad = stats.q_bins[0];
   bool ok = true;
-  for (int it = 1; it <= options.outer_iterations && ok; ++it) {
-    result.iterations = it;
+  // One round: the geometric steps in the paper's order, then the topology step.
+  auto run_round = [&](int it) {
     if (ok && options.curve_fairing && options.curve_fairing_iterations > 0)
       ok = run_step("curve_fairing", it, [&] {
         return CurveFairing(ctx, options.curve_fairing_iterations, options.curve_fairing_step);
@@ -293,19 +295,22 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       // on 3 M tets that is seconds per round).
       auto tr = ImproveTopology(mesh, ctx.iface, to, ctx.cancelled, &neighbors);
       if (!tr.ok()) {
-        if (ctx.cancelled()) break;
-        return tr.status();
+        ok = false;
+        return ctx.cancelled() ? absl::OkStatus() : tr.status();
       }
       auto s2 = BuildInterfaceStructure(mesh, neighbors, options.feature_angle, ctx.cancelled);
       if (!s2.ok()) {
-        if (ctx.cancelled()) break;
-        return s2.status();
+        ok = false;
+        return ctx.cancelled() ? absl::OkStatus() : s2.status();
       }
       for (size_t v = 0; v < mesh.points.size(); ++v)
         if (s2->vertex_class[v] != input_class[v] || ctx.iface.vertex_class[v] == VertexClass::kFixed)
           s2->vertex_class[v] = VertexClass::kFixed;
       ctx.iface = std::move(*s2);
-      if (!ctx.Refresh()) break;  // cancelled
+      if (!ctx.Refresh()) {  // cancelled
+        ok = false;
+        return absl::OkStatus();
+      }
       stats = ComputeStats(mesh, &neighbors);
       StepOutcome o;
       o.counters = tr->counters;
@@ -313,6 +318,11 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       report("topology", it, Seconds(t0, Clock::now()), &o);
       ok = !ctx.cancelled();
     }
+    return absl::OkStatus();
+  };
+  for (int it = 1; it <= options.outer_iterations && ok; ++it) {
+    result.iterations = it;
+    if (absl::Status s = run_round(it); !s.ok()) return s;
     if (!ok) break;
     if (options.stop_when_stalled && !surface_only && it > 1) {
       const bool better = stats.q_min > prev_qmin + 1e-4 || stats.q_bins[0] < prev_bad;
@@ -320,6 +330,72 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
     prev_qmin = stats.q_min;
     prev_bad = stats.q_bins[0];
+  }
+  // Aggressive mode: rounds of vertex insertion and removal with the flips (RefineMesh), each
+  // followed by a round of the geometric steps and the topology step on the new mesh.
+  const bool aggressive = options.mode == "aggressive" && !surface_only && options.topology;
+  const int64_t max_vertices = int64_t(double(mesh.points.size()) * options.max_vertex_growth);
+  InteriorOptions aggressive_io = io;
+  aggressive_io.objective = "worst";
+  aggressive_io.measure = "q+dihedral";
+  aggressive_io.target_quality = std::max(options.polish_target, 0.6);
+  aggressive_io.iterations = 8;
+  for (int r = 1; aggressive && ok && r <= options.aggressive_rounds && !ctx.cancelled(); ++r) {
+    const int it = ++result.iterations;
+    const auto t0 = Clock::now();
+    VertexRecords records{input_class, ctx.orig_patch, ctx.orig_curve, ctx.hint};
+    // A point of a new interface triangle or curve edge is near the input where the move guard
+    // would accept it (TrianglesStayClose: within 1.5 max_distance of the input patch).
+    const double near2 = (1.5 * ctx.max_distance) * (1.5 * ctx.max_distance);
+    auto near_input = [&](int32_t v, const Vec3& p) {
+      int32_t hint = records.hint[v];
+      if (records.cls[v] == VertexClass::kSurface)
+        return records.patch[v] >= 0 && ctx.original.PatchWithin(records.patch[v], p, near2, &hint);
+      if (records.cls[v] == VertexClass::kCurve && records.curve[v] >= 0)
+        return (ctx.original.ClosestOnCurve(records.curve[v], p, &hint) - p).squaredNorm() <= near2;
+      return false;
+    };
+    RefineOptions ro;
+    ro.quality_threshold = options.aggressive_threshold;
+    ro.max_vertices = max_vertices;
+    ro.flips.coplanar_angle_deg = options.coplanar_angle;
+    ro.flips.edge_removal = options.edge_removal;
+    ro.flips.interface_flips = options.interface_flips;
+    ro.interface_operations = options.interface_flips;
+    {
+      const auto vol = LabelVolumes(mesh);
+      double drift = 0;
+      for (auto [l, v0] : input_volume)
+        if (v0 != 0) drift = std::max(drift, std::abs(vol.at(l) - v0) / std::abs(v0));
+      ro.flips.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - drift);
+    }
+    InterfaceStructure work = ctx.iface;
+    auto rr = RefineMesh(mesh, work, records, near_input, ro, ctx.cancelled, &neighbors);
+    if (!rr.ok() && !ctx.cancelled()) return rr.status();
+    // The interface of the new mesh; a vertex that is no longer what it was made as is fixed.
+    auto s2 = BuildInterfaceStructure(mesh, neighbors, options.feature_angle, ctx.cancelled);
+    if (!s2.ok()) {
+      if (ctx.cancelled()) break;
+      return s2.status();
+    }
+    for (size_t v = 0; v < mesh.points.size(); ++v)
+      if (s2->vertex_class[v] != records.cls[v] || work.vertex_class[v] == VertexClass::kFixed)
+        s2->vertex_class[v] = VertexClass::kFixed;
+    input_class = std::move(records.cls);
+    ctx.orig_patch = std::move(records.patch);
+    ctx.orig_curve = std::move(records.curve);
+    ctx.hint = std::move(records.hint);
+    ctx.iface = std::move(*s2);
+    if (!ctx.Refresh()) break;  // cancelled
+    stats = ComputeStats(mesh, &neighbors);
+    StepOutcome o;
+    if (rr.ok()) o.counters = rr->counters;
+    report("refinement", it, Seconds(t0, Clock::now()), &o);
+    // The interfaces were faired by the rounds before; fairing again would only move the new
+    // vertices off the best places the refinement found. The max-min step on the vertices of
+    // the tets that still miss the targets (the polish's settings, aimed higher) follows.
+    if (options.interior_smoothing && options.interior_iterations > 0)
+      ok = run_step("interior_smoothing", it, [&] { return InteriorSmoothing(ctx, aggressive_io); });
   }
   // Polish: the worst tets left after the topology step, judged by what users judge (the smallest
   // and largest dihedral angles as well as Q): the max-min step with the q+dihedral measure, only
@@ -331,7 +407,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     InteriorOptions po = io;
     po.objective = "worst";
     po.measure = "q+dihedral";
-    po.target_quality = options.polish_target;
+    // Aggressive mode aims higher (25 deg, 140 deg score 0.45 and 0.60 on this measure).
+    po.target_quality = aggressive ? std::max(options.polish_target, 0.6) : options.polish_target;
     po.iterations = 8;
     run_step("polish", result.iterations, [&] { return InteriorSmoothing(ctx, po); });
   }
@@ -354,7 +431,9 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       diag.counters[absl::StrCat("worst50_with_", on_iface, "_interface_vertices")]++;
     }
   }
-  diag.max_displacement = MaxDisplacement(input_points, mesh.points);
+  // (Only while the numbering is the input's.)
+  if (input_points.size() == mesh.points.size())
+    diag.max_displacement = MaxDisplacement(input_points, mesh.points);
   // Triangles the input file carried follow the flips, so a written file stays consistent.
   if (!surface_only) diag.counters["file_triangles_replaced"] = int64_t(RefreshFileTriangles(mesh));
   report("final", result.iterations, 0, &diag);

@@ -21,6 +21,7 @@ namespace tetflow::topology {
 enum class FlipMeasure : uint8_t {
   kQ,          // Liu-Joe Q, eq. (1) (the paper's Algorithm 1)
   kQDihedral,  // min(Q, S)
+  kTargets,    // TargetsMeasure: the aggressive-mode targets, 1 where a tet meets them all
 };
 
 inline constexpr double kRegularDihedralSin = 0.9428090415820634;  // sin(acos(1/3))
@@ -73,11 +74,45 @@ inline double DihedralScore(const Vec3& a, const Vec3& b, const Vec3& c, const V
   return std::min(low, s_large) / kRegularDihedralSin;
 }
 
+// The aggressive-mode targets as one number, 1 where a tet just meets them all (Q 0.3, smallest
+// dihedral 25 deg, largest 140 deg):
+//   T = min(Q / 0.3, sin(theta_min) / sin(25 deg), sin(theta_max) / sin(140 deg))
+// with the last term taken as 1 / sin(140 deg) for theta_max <= 90 deg (sin is not monotone
+// there). Each term falls to about 0.5 at the default-mode bounds (Q 0.15, 12 deg, 160 deg), so
+// the max-min over T balances the three. `q` is the tet's Liu-Joe Q (> 0).
+inline constexpr double kTargetQ = 0.3;
+inline constexpr double kSinTargetMin = 0.42261826174069944;  // sin(25 deg)
+inline constexpr double kSinTargetMax = 0.64278760968653925;  // sin(140 deg)
+inline double TargetsMeasure(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d,
+                             double q) {
+  const Vec3* p[4] = {&a, &b, &c, &d};
+  Vec3 n[4];
+  for (int i = 0; i < 4; ++i) {
+    const auto& f = kTetFaces[i];
+    const Vec3 v = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
+    const double len = v.norm();
+    if (!(len > 0)) return 0.0;
+    n[i] = v / len;
+  }
+  double cmax = -2, cmin = 2;  // cosines of the smallest and largest dihedral angles
+  int kmax = 0, lmax = 1, kmin = 0, lmin = 1;
+  for (int k = 0; k < 4; ++k)
+    for (int l = k + 1; l < 4; ++l) {
+      const double cs = -n[k].dot(n[l]);
+      if (cs > cmax) cmax = cs, kmax = k, lmax = l;
+      if (cs < cmin) cmin = cs, kmin = k, lmin = l;
+    }
+  const double t_min = n[kmax].cross(n[lmax]).norm() / kSinTargetMin;
+  const double t_max = (cmin >= 0 ? 1.0 : n[kmin].cross(n[lmin]).norm()) / kSinTargetMax;
+  return std::min({q / kTargetQ, t_min, t_max});
+}
+
 // The measure of tet (a, b, c, d) (positive orientation assumed; an inverted tet's Q < 0).
 inline double TetFlipMeasure(FlipMeasure m, const Vec3& a, const Vec3& b, const Vec3& c,
                              const Vec3& d) {
   const double q = LiuJoeQ(a, b, c, d);
   if (m == FlipMeasure::kQ || !(q > 0)) return q;
+  if (m == FlipMeasure::kTargets) return TargetsMeasure(a, b, c, d, q);
   return DihedralScore(a, b, c, d, q);  // min(q, S)
 }
 

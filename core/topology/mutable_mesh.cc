@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "absl/container/inlined_vector.h"
 #include "absl/strings/str_format.h"
 #include "core/quality/tet_quality.h"
 
@@ -48,7 +49,7 @@ absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh, FlipMe
 absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet* new_tets,
                                   const int32_t* new_labels, int n_new, int32_t* out_slots,
                                   bool uncovered_become_exterior) {
-  if (n_old > kMaxOld || n_new > kMaxNew || n_old <= 0 || n_new < 0)
+  if (n_old > kMaxCavity || n_new > kMaxCavity || n_old <= 0 || n_new < 0)
     return absl::InternalError(
         absl::StrFormat("topology: cavity of %d -> %d tets out of range", n_old, n_new));
   // Outer faces of the cavity with their outer neighbour and that neighbour's face index.
@@ -58,7 +59,8 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
     int face;     // its face index pointing into the cavity
     int used;
   };
-  std::array<Outer, 4 * kMaxOld> outer;
+  // Flips' cavities fit the inline sizes; vertex insertion and removal may exceed them.
+  absl::InlinedVector<Outer, 4 * kMaxOld> outer(4 * static_cast<size_t>(n_old));
   int n_outer = 0;
   auto is_old = [&](int32_t t) {
     for (int i = 0; i < n_old; ++i)
@@ -78,8 +80,8 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
     }
   }
   // Faces of the new tets: matched among themselves or with an outer face.
-  std::array<std::array<int32_t, 4>, kMaxNew> link;  // >= 0: new tet index*4+face; -2-k: outer k; kNoTet
-  std::array<std::array<FaceKey, 4>, kMaxNew> keys;
+  absl::InlinedVector<std::array<int32_t, 4>, kMaxNew> link(n_new);  // >= 0: new tet index*4+face; -2-k: outer k; kNoTet
+  absl::InlinedVector<std::array<FaceKey, 4>, kMaxNew> keys(n_new);
   for (int s = 0; s < n_new; ++s)
     for (int f = 0; f < 4; ++f) keys[s][f] = SortedFace(new_tets[s], f);
   for (int s = 0; s < n_new; ++s) link[s].fill(kNoTet - 100);
@@ -115,7 +117,7 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
           "topology: new tets cover the cavity's outer face (%d %d %d) %d times (want 1)",
           outer[k].key[0], outer[k].key[1], outer[k].key[2], outer[k].used));
   // Slots: the old ones first, then the free list, then new ones.
-  std::array<int32_t, kMaxNew> slot;
+  absl::InlinedVector<int32_t, kMaxNew> slot(n_new);
   for (int s = 0; s < n_new; ++s) {
     if (s < n_old) {
       slot[s] = old_tets[s];
@@ -165,6 +167,20 @@ absl::Status MutableMesh::Replace(const int32_t* old_tets, int n_old, const Tet*
 
 void MutableMesh::EnableVertexMoves(std::vector<Vec3>* points) {
   if (points == points_) movable_points_ = points;
+}
+
+int32_t MutableMesh::AddVertex(const Vec3& p) {
+  if (movable_points_ == nullptr) return -1;
+  movable_points_->push_back(p);
+  return static_cast<int32_t>(movable_points_->size() - 1);
+}
+
+void MutableMesh::PlaceTrialVertex(const Vec3& p) {
+  if (movable_points_ != nullptr && !movable_points_->empty()) movable_points_->back() = p;
+}
+
+void MutableMesh::RemoveLastVertex() {
+  if (movable_points_ != nullptr && !movable_points_->empty()) movable_points_->pop_back();
 }
 
 void MutableMesh::MoveVertex(int32_t v, const Vec3& p, const int32_t* star, int n) {

@@ -23,6 +23,8 @@ inline constexpr int kMaxRing = 12;
 // Upper bounds on a cavity: an edge removal of a ring of kMaxRing tets gives 2 (m - 2) tets.
 inline constexpr int kMaxOld = kMaxRing;
 inline constexpr int kMaxNew = 2 * kMaxRing;
+// Largest cavity Replace takes (vertex insertion and removal: a vertex star and its ring).
+inline constexpr int kMaxCavity = 512;
 
 class MutableMesh {
  public:
@@ -61,6 +63,14 @@ class MutableMesh {
   // n of them; VertexStar). Only after EnableVertexMoves; the caller guarantees that no tet
   // inverts (no check here).
   void MoveVertex(int32_t v, const Vec3& p, const int32_t* star, int n);
+  // Appends a vertex at `p` to the points (only after EnableVertexMoves; -1 otherwise) and
+  // returns its index; RemoveLastVertex takes the last one back (a refused insertion). A vertex
+  // that no tet uses any more (removed by a contraction) stays in the points until the owner
+  // renumbers them.
+  int32_t AddVertex(const Vec3& p);
+  void RemoveLastVertex();
+  // Puts the last vertex, which no tet uses yet (an insertion on trial), at `p`.
+  void PlaceTrialVertex(const Vec3& p);
 
   // Checks that the adjacency is symmetric and that neighbours share the face (tests).
   absl::Status CheckConsistency() const;

@@ -1,0 +1,187 @@
+// Vertex insertion by edge and face splits (vertex_operation.h).
+#include <algorithm>
+
+#include "core/refinement/vertex_operation.h"
+#include "core/topology/edge_ring.h"
+#include "core/topology/vertex_placement.h"
+
+namespace tetflow::refinement {
+namespace {
+
+using topology::NewTetQuality;
+
+// Worst measure of the new tets with the trial vertex where it is; kRefused when one is not
+// certainly positive.
+double WorstNew(const MutableMesh& m, const std::vector<Tet>& tets) {
+  double q = 2e300;
+  for (const Tet& t : tets) {
+    q = std::min(q, NewTetQuality(m.points(), t, m.measure()));
+    if (q == kRefused) break;
+  }
+  return q;
+}
+
+// Moves the trial vertex (the last point) to the best of `points`, by the worst new tet.
+double BestOf(MutableMesh& m, const std::vector<Tet>& tets, const Vec3* points, int n,
+              Vec3* best) {
+  double q_best = kRefused;
+  for (int i = 0; i < n; ++i) {
+    m.PlaceTrialVertex(points[i]);
+    const double q = WorstNew(m, tets);
+    if (q > q_best) q_best = q, *best = points[i];
+  }
+  return q_best;
+}
+
+// The interior trial vertex to its max-min position over its tets (all of `tets` contain it).
+double PlaceInterior(MutableMesh& m, int32_t v, const std::vector<Tet>& tets, Vec3* pos) {
+  const double q = topology::MaxMinVertexPosition(m.points(), v, tets.data(),
+                                                  static_cast<int>(tets.size()), m.measure(), pos);
+  return q;
+}
+
+}  // namespace
+
+const char* VertexOpName(VertexOp op, VertexClass cls) {
+  static const char* kSplit[] = {"split_interior", "split_surface", "split_curve", "split_fixed"};
+  static const char* kContract[] = {"contract_interior", "contract_surface", "contract_curve",
+                                    "contract_fixed"};
+  switch (op) {
+    case VertexOp::kNone: return "none";
+    case VertexOp::kEdgeSplit:
+    case VertexOp::kFaceSplit: return kSplit[int(cls)];
+    case VertexOp::kContraction: return kContract[int(cls)];
+  }
+  return "none";
+}
+
+bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::EdgeRing& ring,
+                   VertexCandidate* c) {
+  if (!ctx.allow_insertion) return false;
+  const std::vector<VertexClass>& cls = *ctx.classes;
+  const int32_t a = ring.a, b = ring.b;
+  // Faces around the edge that lie on an interface or the exterior boundary.
+  int interface_faces = ring.closed ? 0 : 2;
+  int32_t third[2] = {-1, -1};
+  if (!ring.closed) third[0] = ring.verts[0], third[1] = ring.verts[ring.nt];
+  for (int s = 0; s + (ring.closed ? 0 : 1) < ring.nt; ++s) {
+    const int32_t t0 = ring.tets[s], t1 = ring.tets[(s + 1) % ring.nt];
+    if (m.label(t0) != m.label(t1)) {
+      if (interface_faces < 2) third[interface_faces] = ring.verts[s + 1];
+      ++interface_faces;
+    }
+  }
+  VertexClass nc;
+  int32_t parent = -1;
+  if (interface_faces == 0) {
+    nc = VertexClass::kInterior;
+  } else {
+    if (!ctx.interface_operations) return false;
+    if (ctx.flips->is_curve_edge(a, b)) {
+      nc = VertexClass::kCurve;
+      parent = cls[a] == VertexClass::kCurve ? a : cls[b] == VertexClass::kCurve ? b : -1;
+    } else {
+      if (interface_faces != 2) return false;  // not inside one patch
+      nc = VertexClass::kSurface;
+      for (int32_t x : {a, b, third[0], third[1]})
+        if (parent < 0 && x >= 0 && cls[x] == VertexClass::kSurface) parent = x;
+    }
+    if (parent < 0) return false;  // no vertex to inherit the input patch or curve from
+  }
+  const Vec3 pa = m.points()[a], pb = m.points()[b];
+  const int32_t nv = m.AddVertex(0.5 * (pa + pb));
+  if (nv < 0) return false;
+  c->new_tets.clear();
+  c->new_labels.clear();
+  c->old_tets.assign(ring.tets.begin(), ring.tets.begin() + ring.nt);
+  for (int s = 0; s < ring.nt; ++s) {
+    const int32_t x = ring.verts[s], y = ring.verts[s + 1];
+    const int32_t l = m.label(ring.tets[s]);
+    c->new_tets.push_back({nv, b, x, y});
+    c->new_labels.push_back(l);
+    c->new_tets.push_back({a, nv, x, y});
+    c->new_labels.push_back(l);
+  }
+  Vec3 pos;
+  double q;
+  if (nc == VertexClass::kInterior) {
+    q = PlaceInterior(m, nv, c->new_tets, &pos);
+  } else {
+    const Vec3 trial[5] = {pa + 0.5 * (pb - pa), pa + 0.4 * (pb - pa), pa + 0.6 * (pb - pa),
+                           pa + 0.3 * (pb - pa), pa + 0.7 * (pb - pa)};
+    q = BestOf(m, c->new_tets, trial, 5, &pos);
+  }
+  m.RemoveLastVertex();
+  if (q == kRefused) return false;
+  c->op = VertexOp::kEdgeSplit;
+  c->min_q = q;
+  c->vertex = nv;
+  c->point = pos;
+  c->cls = nc;
+  c->parent = parent;
+  c->target = -1;
+  c->split_a = a, c->split_b = b;
+  c->volume_delta.clear();
+  return true;
+}
+
+bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int face,
+                   VertexCandidate* c) {
+  if (!ctx.allow_insertion) return false;
+  const std::vector<VertexClass>& cls = *ctx.classes;
+  const Tet tv = m.tet(t);
+  const int32_t u = m.neighbor(t, face);
+  const bool interior = u != kNoTet && m.label(u) == m.label(t);
+  if (!interior && !ctx.interface_operations) return false;
+  const int32_t f[3] = {tv[kTetFaces[face][0]], tv[kTetFaces[face][1]], tv[kTetFaces[face][2]]};
+  int32_t parent = -1;
+  if (!interior) {
+    for (int32_t x : f)
+      if (parent < 0 && cls[x] == VertexClass::kSurface) parent = x;
+    if (parent < 0) return false;
+  }
+  const Vec3 p0 = m.points()[f[0]], p1 = m.points()[f[1]], p2 = m.points()[f[2]];
+  const int32_t nv = m.AddVertex((p0 + p1 + p2) / 3.0);
+  if (nv < 0) return false;
+  c->old_tets.clear();
+  c->new_tets.clear();
+  c->new_labels.clear();
+  // Each of the face's corners replaced by the new vertex in turn: three tets fill the old one.
+  auto split = [&](int32_t s) {
+    c->old_tets.push_back(s);
+    const Tet sv = m.tet(s);
+    for (int g = 0; g < 4; ++g) {
+      if (sv[g] != f[0] && sv[g] != f[1] && sv[g] != f[2]) continue;
+      Tet n = sv;
+      n[g] = nv;
+      c->new_tets.push_back(n);
+      c->new_labels.push_back(m.label(s));
+    }
+  };
+  split(t);
+  if (u != kNoTet) split(u);
+  Vec3 pos;
+  double q;
+  if (interior) {
+    q = PlaceInterior(m, nv, c->new_tets, &pos);
+  } else {
+    const Vec3 g = (p0 + p1 + p2) / 3.0;
+    const Vec3 trial[4] = {g, 0.5 * p0 + 0.25 * (p1 + p2), 0.5 * p1 + 0.25 * (p0 + p2),
+                           0.5 * p2 + 0.25 * (p0 + p1)};
+    q = BestOf(m, c->new_tets, trial, 4, &pos);
+  }
+  m.RemoveLastVertex();
+  if (q == kRefused) return false;
+  c->op = VertexOp::kFaceSplit;
+  c->min_q = q;
+  c->vertex = nv;
+  c->point = pos;
+  c->cls = interior ? VertexClass::kInterior : VertexClass::kSurface;
+  c->parent = parent;
+  c->target = -1;
+  c->split_a = c->split_b = -1;
+  c->volume_delta.clear();
+  return true;
+}
+
+}  // namespace tetflow::refinement

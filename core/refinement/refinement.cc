@@ -1,0 +1,212 @@
+#include "core/refinement/refinement.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "core/refinement/vertex_operation.h"
+#include "core/topology/edge_ring.h"
+#include "core/topology/legality.h"
+#include "core/topology/mutable_mesh.h"
+#include "core/topology/sweep.h"
+
+namespace tetflow {
+namespace {
+
+using refinement::VertexCandidate;
+using refinement::VertexOp;
+using topology::Candidate;
+using topology::kRefused;
+using topology::MutableMesh;
+
+// An operation must raise the bad tet's measure by this much (measure units), so that it
+// never trades the tet for an equally bad one.
+constexpr double kMargin = 1e-4;
+
+// Drops the vertices no tet uses (removed by contractions), keeping the order of the others.
+void RenumberVertices(SegmentedMesh& mesh, InterfaceStructure& iface, VertexRecords& rec) {
+  const size_t n = mesh.points.size();
+  std::vector<int32_t> map(n, -1);
+  for (const Tet& t : mesh.tets)
+    for (int32_t v : t) map[v] = 0;
+  int32_t next = 0;
+  for (size_t v = 0; v < n; ++v)
+    if (map[v] == 0) map[v] = next++;
+  if (size_t(next) == n) return;
+  auto compact = [&](auto& a) {
+    for (size_t v = 0; v < n; ++v)
+      if (map[v] >= 0) a[map[v]] = a[v];
+    a.resize(next);
+  };
+  compact(mesh.points);
+  compact(rec.cls);
+  compact(rec.patch);
+  compact(rec.curve);
+  compact(rec.hint);
+  compact(iface.vertex_class);
+  for (Tet& t : mesh.tets)
+    for (int32_t& v : t) v = map[v];
+  absl::flat_hash_set<uint64_t> edges;
+  for (uint64_t e : iface.curve_edges) {
+    const int32_t a = map[int32_t(e >> 32)], b = map[int32_t(e & 0xffffffffu)];
+    if (a >= 0 && b >= 0) edges.insert(EdgeKey(a, b));
+  }
+  iface.curve_edges = std::move(edges);
+  // File triangles on removed vertices cannot follow; the writer then derives the interface.
+  bool stale = false;
+  for (Tri& t : mesh.triangles)
+    for (int32_t& v : t) {
+      v = v >= 0 && size_t(v) < n ? map[v] : -1;
+      stale = stale || v < 0;
+    }
+  if (stale) {
+    mesh.triangles.clear();
+    mesh.triangle_labels.clear();
+  }
+}
+
+}  // namespace
+
+absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure& iface,
+                                        VertexRecords& records, const NearInputPatch& near_input,
+                                        const RefineOptions& options,
+                                        const std::function<bool()>& cancelled,
+                                        TetNeighbors* neighbors_out) {
+  const size_t n0 = mesh.points.size();
+  if (iface.vertex_class.size() != n0 || records.cls.size() != n0 || records.patch.size() != n0 ||
+      records.curve.size() != n0 || records.hint.size() != n0)
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "refinement: vertex records for %d of %d vertices", records.cls.size(), n0));
+  RefineReport report;
+  auto& counters = report.counters;
+  counters["vertices_before"] = int64_t(n0);
+  auto built = MutableMesh::Build(mesh, topology::FlipMeasure::kTargets);
+  if (!built.ok()) return built.status();
+  MutableMesh& m = *built;
+  m.EnableVertexMoves(&mesh.points);
+
+  TopologyOptions to = options.flips;
+  to.surface_threshold = options.quality_threshold;
+  topology::FlipContext fctx = topology::MakeFlipContext(m, iface, to);
+  topology::VolumeBudget budget;
+  budget.Init(m, to.max_volume_change);
+  fctx.budget = &budget;
+
+  refinement::VertexOpContext vctx;
+  vctx.flips = &fctx;
+  vctx.classes = &iface.vertex_class;
+  vctx.near_input = near_input;
+  vctx.allow_contraction = options.contraction;
+  vctx.interface_operations = options.interface_operations;
+
+  int64_t in_use = int64_t(n0);
+  std::vector<int32_t> order;
+  Candidate flip;
+  VertexCandidate vc, best_vc;
+  topology::EdgeRing ring;
+  absl::Status status;
+  int64_t attempts = 0;
+  for (int pass = 1; pass <= options.passes && status.ok(); ++pass) {
+    counters["passes"] = pass;
+    order.clear();
+    for (int32_t t = 0; t < m.num_slots(); ++t)
+      if (m.alive(t) && m.quality(t) < options.quality_threshold) order.push_back(t);
+    std::sort(order.begin(), order.end(), [&](int32_t x, int32_t y) {
+      return m.quality(x) < m.quality(y) || (m.quality(x) == m.quality(y) && x < y);
+    });
+    int64_t done = 0;
+    for (int32_t t : order) {
+      if (!m.alive(t) || !(m.quality(t) < options.quality_threshold)) continue;
+      if ((attempts++ & 31) == 0 && cancelled && cancelled()) {
+        status = absl::CancelledError(absl::StrFormat("refinement: cancelled in pass %d", pass));
+        break;
+      }
+      const double q0 = m.quality(t);
+      vctx.allow_insertion = options.insertion && in_use < options.max_vertices;
+      topology::BestOperation(fctx, t, &flip);
+      double best = flip.op != topology::Op::kNone ? flip.min_q : kRefused;
+      bool vertex_op = false;
+      auto consider = [&](bool ok) {
+        if (ok && vc.min_q > best) {
+          best = vc.min_q;
+          std::swap(best_vc, vc);
+          vertex_op = true;
+        }
+      };
+      const Tet tv = m.tet(t);
+      for (const auto& e : kTetEdges) {
+        if (topology::WalkEdgeRing(m, t, e[0], e[1], &ring))
+          consider(refinement::EvalEdgeSplit(vctx, m, ring, &vc));
+        consider(refinement::EvalContraction(vctx, m, t, tv[e[0]], tv[e[1]], &vc));
+        consider(refinement::EvalContraction(vctx, m, t, tv[e[1]], tv[e[0]], &vc));
+      }
+      for (int f = 0; f < 4; ++f) consider(refinement::EvalFaceSplit(vctx, m, t, f, &vc));
+      if (!(best > q0 + kMargin)) continue;
+      if (!vertex_op) {
+        absl::Status s = m.Replace(flip.old_tets.data(), flip.n_old, flip.new_tets.data(),
+                                   flip.new_labels.data(), flip.n_new, nullptr,
+                                   flip.uncovered_become_exterior);
+        if (!s.ok()) {
+          status = absl::InternalError(absl::StrCat("refinement: ", topology::OpName(flip.op), ": ", s.message()));
+          break;
+        }
+        for (int i = 0; i < flip.n_vol; ++i) budget.Apply(flip.vol_label[i], flip.vol_delta[i]);
+        ++counters[topology::OpName(flip.op)];
+        ++done;
+        continue;
+      }
+      const VertexCandidate& c = best_vc;
+      if (c.op != VertexOp::kContraction) {
+        const int32_t nv = m.AddVertex(c.point);
+        if (nv != c.vertex) {
+          status = absl::InternalError("refinement: the inserted vertex changed index");
+          break;
+        }
+      }
+      absl::Status s = m.Replace(c.old_tets.data(), int(c.old_tets.size()), c.new_tets.data(),
+                                 c.new_labels.data(), int(c.new_tets.size()));
+      if (!s.ok()) {
+        if (c.op != VertexOp::kContraction) m.RemoveLastVertex();
+        status = absl::InternalError(
+            absl::StrCat("refinement: ", refinement::VertexOpName(c.op, c.cls), ": ", s.message()));
+        break;
+      }
+      if (c.op == VertexOp::kContraction) {
+        // v's curve edges go to the target; the contracted edge is gone.
+        if (c.cls == VertexClass::kCurve) {
+          std::vector<uint64_t> moved;
+          for (const Tet& nt : c.new_tets)
+            for (int32_t x : nt)
+              if (x != c.target && iface.is_curve_edge(c.vertex, x)) moved.push_back(EdgeKey(x, c.target));
+          for (const Tet& ot : c.new_tets)
+            for (int32_t x : ot) iface.curve_edges.erase(EdgeKey(c.vertex, x));
+          iface.curve_edges.erase(EdgeKey(c.vertex, c.target));
+          for (uint64_t k : moved) iface.curve_edges.insert(k);
+        }
+        for (auto [l, dv] : c.volume_delta) budget.Apply(l, dv);
+        --in_use;
+      } else {
+        iface.vertex_class.push_back(c.cls);
+        records.PushCopyOf(c.parent, c.cls);
+        if (c.cls == VertexClass::kCurve) {
+          iface.curve_edges.erase(EdgeKey(c.split_a, c.split_b));
+          iface.curve_edges.insert(EdgeKey(c.split_a, c.vertex));
+          iface.curve_edges.insert(EdgeKey(c.vertex, c.split_b));
+        }
+        ++in_use;
+      }
+      ++counters[refinement::VertexOpName(c.op, c.cls)];
+      ++done;
+    }
+    if (done == 0) break;
+  }
+  counters["attempts"] = attempts;
+  // Vertices made and then removed stay in `iface` / `records` until renumbered.
+  m.Compact(mesh, neighbors_out);
+  RenumberVertices(mesh, iface, records);
+  counters["vertices_after"] = int64_t(mesh.points.size());
+  if (!status.ok()) return status;
+  return report;
+}
+
+}  // namespace tetflow

@@ -1,0 +1,69 @@
+// Aggressive mode's topological step (in the spirit of Klingner & Shewchuk's Stellar): for every
+// tet below the aggressive targets, worst first, the best of the flips (core/topology), vertex
+// insertion (edge and face splits, interior and on interfaces) and vertex removal (edge
+// contraction, interior, within a patch, along a curve), applied when it raises the worst tet
+// where it acts (hill climbing). Vertex numbering: surviving vertices keep their order (input
+// vertices first, in input order), new vertices come after them in the order they were made.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "core/interfaces/interface_structure.h"
+#include "core/mesh/adjacency.h"
+#include "core/mesh/segmented_mesh.h"
+#include "core/topology/topology.h"
+
+namespace tetflow {
+
+// What each vertex is with respect to the input interface: its class (as in the input; a
+// vertex made on a patch is a surface vertex of it, on a curve a curve vertex), and for surface
+// and curve vertices the input patch or curve it belongs to and a closest-point hint there
+// (OriginalInterface's numbering). Renumbered with the vertices.
+struct VertexRecords {
+  std::vector<VertexClass> cls;
+  std::vector<int32_t> patch, curve, hint;
+  void PushCopyOf(int32_t parent, VertexClass c) {
+    cls.push_back(c);
+    patch.push_back(parent >= 0 ? patch[parent] : -1);
+    curve.push_back(parent >= 0 ? curve[parent] : -1);
+    hint.push_back(parent >= 0 ? hint[parent] : -1);
+  }
+};
+
+struct RefineOptions {
+  // Tets whose targets measure (topology::TargetsMeasure: 1 where Q >= 0.3 and the dihedral
+  // angles are within 25..140 deg) is below this are worked on.
+  double quality_threshold = 1.2;
+  int passes = 3;
+  int64_t max_vertices = 0;  // insertion stops at this many vertices in use
+  bool insertion = true;
+  bool contraction = true;
+  bool interface_operations = true;  // insert and contract on interfaces and the boundary too
+  TopologyOptions flips;             // the flips' legality settings and the volume budget
+};
+
+struct RefineReport {
+  std::map<std::string, int64_t> counters;  // per operation, "passes", "vertices_before/after"
+};
+
+// Whether `point` lies near the input patch (surface vertex v) or curve (curve vertex v) that
+// records give v, within the interface bound.
+using NearInputPatch = std::function<bool(int32_t v, const Vec3& point)>;
+
+// Runs the step on `mesh` in place. `iface` gives the current vertex classes and curve edges
+// (its triangle lists are not used; on return the classes and curve edges are those of the
+// renumbered vertices, the rest stale); `records` are renumbered and extended alike.
+// `neighbors_out`, if given, receives the face adjacency of the tets written back. `cancelled`
+// is polled every few bad tets; on cancellation the mesh written back is valid.
+absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure& iface,
+                                        VertexRecords& records, const NearInputPatch& near_input,
+                                        const RefineOptions& options,
+                                        const std::function<bool()>& cancelled,
+                                        TetNeighbors* neighbors_out = nullptr);
+
+}  // namespace tetflow

@@ -1,0 +1,87 @@
+// Operations that change the vertex set (aggressive mode): insertion by splitting an edge or a
+// face at one of its points, and removal by contracting an edge. Each evaluator fills a
+// VertexCandidate (the cavity, the tets that replace it, the worst new measure, what the new or
+// removed vertex is) or returns false when the operation is illegal; nothing is changed except
+// that an insertion's trial vertex sits at the end of the points while it is evaluated.
+//
+// What keeps them legal (aggressive-mode rules): every new tet is certainly positive; every
+// tet keeps the label of the region it fills; interfaces are split only at points of their own
+// triangles and edges, and contracted only within one patch or along one curve, so the patches,
+// curves and corners stay as they were; corners never move or go.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "core/interfaces/interface_structure.h"
+#include "core/topology/edge_ring.h"
+#include "core/topology/legality.h"
+#include "core/topology/mutable_mesh.h"
+
+namespace tetflow::refinement {
+
+using topology::Candidate;
+using topology::FlipContext;
+using topology::kRefused;
+using topology::MutableMesh;
+
+enum class VertexOp : uint8_t { kNone, kEdgeSplit, kFaceSplit, kContraction };
+const char* VertexOpName(VertexOp op, VertexClass cls);
+
+struct VertexCandidate {
+  VertexOp op = VertexOp::kNone;
+  double min_q = kRefused;  // worst measure of the new tets
+  std::vector<int32_t> old_tets;
+  std::vector<Tet> new_tets;  // an insertion's tets name the new vertex by `vertex`
+  std::vector<int32_t> new_labels;
+  // Insertion: the new vertex (its index: the points' size at evaluation), where it goes, its
+  // class, and a vertex of the split edge or face on the same patch or curve whose input
+  // interface record (patch, curve, closest-point hint) it inherits.
+  // Contraction: `vertex` is removed, its tets join `target`; `cls` is the removed one's class.
+  int32_t vertex = -1;
+  Vec3 point = Vec3::Zero();
+  VertexClass cls = VertexClass::kInterior;
+  int32_t parent = -1;
+  int32_t target = -1;
+  int32_t split_a = -1, split_b = -1;  // the split edge (curve edges are renamed)
+  // Per-label volume change (contractions on interfaces; splits change none).
+  std::vector<std::pair<int32_t, double>> volume_delta;
+};
+
+// Whether the interface around a contraction stays close to the input: the new interface
+// triangles (as points to test) against the removed vertex's input patch or curve.
+using NearInput = std::function<bool(int32_t removed_vertex, const Vec3& point)>;
+
+struct VertexOpContext {
+  const FlipContext* flips = nullptr;       // mesh, measure, curve edges, volume budget
+  const std::vector<VertexClass>* classes = nullptr;  // per vertex, new ones included
+  NearInput near_input;                     // contractions on interfaces; null: refused there
+  bool allow_insertion = true;
+  bool allow_contraction = true;
+  bool interface_operations = true;         // on interfaces and the exterior boundary too
+};
+
+// Splits edge (a, b) (the ring `ring`) at one of its points: an interior edge at the max-min
+// position of the new vertex over its 2 nt new tets (it starts at the midpoint), an interface
+// or boundary edge at the best of a few points of the segment (the interface keeps its shape
+// and every label its volume exactly).
+bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::EdgeRing& ring,
+                   VertexCandidate* c);
+
+// Splits face `face` of tet t (and its neighbour across it) at one of its points: an interior
+// face's new vertex then moves to its max-min position; an interface or boundary triangle's
+// stays on the triangle (the best of its centroid and three points towards its corners).
+bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int face,
+                   VertexCandidate* c);
+
+// Contracts edge (v, target): v is removed and its tets not containing the edge join `target`
+// (the tets containing the edge go). Interior v: anywhere; surface v: onto a vertex of its
+// patch, the interface triangles renamed; curve v: along its curve; fixed: never. Refused
+// unless the interface triangles of the region come out as before with v renamed, every new
+// tet is certainly positive, the volume budget allows the change and, on interfaces, the new
+// triangles stay near the input (ctx.near_input). `seed` is a live tet containing v.
+bool EvalContraction(const VertexOpContext& ctx, const MutableMesh& m, int32_t seed, int32_t v,
+                     int32_t target, VertexCandidate* c);
+
+}  // namespace tetflow::refinement
