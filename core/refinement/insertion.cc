@@ -50,6 +50,7 @@ const char* VertexOpName(VertexOp op, VertexClass cls) {
     case VertexOp::kNone: return "none";
     case VertexOp::kEdgeSplit:
     case VertexOp::kFaceSplit: return kSplit[int(cls)];
+    case VertexOp::kCavityInsertion: return cls == VertexClass::kInterior ? "insert_interior" : "insert_surface";
     case VertexOp::kContraction: return kContract[int(cls)];
   }
   return "none";

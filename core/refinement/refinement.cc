@@ -141,6 +141,10 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
         consider(refinement::EvalContraction(vctx, m, t, tv[e[1]], tv[e[0]], &vc));
       }
       for (int f = 0; f < 4; ++f) consider(refinement::EvalFaceSplit(vctx, m, t, f, &vc));
+      if (options.cavity_insertion) {
+        consider(refinement::EvalCavityInsertion(vctx, m, t, -1, &vc));
+        for (int f = 0; f < 4; ++f) consider(refinement::EvalCavityInsertion(vctx, m, t, f, &vc));
+      }
       if (!(best > q0 + kMargin)) continue;
       if (!vertex_op) {
         absl::Status s = m.Replace(flip.old_tets.data(), flip.n_old, flip.new_tets.data(),

@@ -42,6 +42,7 @@ struct RefineOptions {
   int passes = 3;
   int64_t max_vertices = 0;  // insertion stops at this many vertices in use
   bool insertion = true;
+  bool cavity_insertion = true;      // also insertion into grown cavities (Stellar)
   bool contraction = true;
   bool interface_operations = true;  // insert and contract on interfaces and the boundary too
   TopologyOptions flips;             // the flips' legality settings and the volume budget

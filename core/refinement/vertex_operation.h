@@ -26,7 +26,7 @@ using topology::FlipContext;
 using topology::kRefused;
 using topology::MutableMesh;
 
-enum class VertexOp : uint8_t { kNone, kEdgeSplit, kFaceSplit, kContraction };
+enum class VertexOp : uint8_t { kNone, kEdgeSplit, kFaceSplit, kCavityInsertion, kContraction };
 const char* VertexOpName(VertexOp op, VertexClass cls);
 
 struct VertexCandidate {
@@ -74,6 +74,16 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
 // stays on the triangle (the best of its centroid and three points towards its corners).
 bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int face,
                    VertexCandidate* c);
+
+// Inserts a vertex into a cavity grown from tet t (face < 0: the vertex starts at t's centroid
+// and moves to its max-min position) or from the two tets of t's face `face` (the vertex starts
+// at the face's centroid; on an interface or the boundary it stays there, a surface vertex of
+// the face's patch). The cavity grows across the face of its worst new tet, within that tet's
+// label and never through an interface, up to a dozen tets; the best sound cavity is kept (its
+// boundary a sphere, or a disc around a split boundary face, every vertex on it, labels meeting
+// only along the split face's edges).
+bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int face,
+                         VertexCandidate* c);
 
 // Contracts edge (v, target): v is removed and its tets not containing the edge join `target`
 // (the tets containing the edge go). Interior v: anywhere; surface v: onto a vertex of its

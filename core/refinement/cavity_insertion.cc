@@ -1,0 +1,190 @@
+// Vertex insertion into a grown cavity (vertex_operation.h), after Stellar's insertion: the
+// cavity starts as the bad tet (or the two tets of one of its faces) and grows across the face of
+// its worst new tet, one tet at a time, the best cavity seen being kept.
+#include <algorithm>
+
+#include "absl/container/flat_hash_map.h"
+#include "core/refinement/vertex_operation.h"
+#include "core/topology/vertex_placement.h"
+
+namespace tetflow::refinement {
+namespace {
+
+using topology::NewTetQuality;
+
+// Growth steps tried: cavities of up to this many tets more than the start (Stellar's cavities
+// rarely exceed a dozen tets).
+constexpr int kMaxGrowth = 12;
+
+struct Face {
+  int32_t tet;  // the cavity tet it belongs to
+  int local;    // its local index there (the face opposite that vertex)
+};
+
+// The cone tet of `f` with the new vertex nv: f's tet with the opposite vertex replaced.
+Tet Cone(const MutableMesh& m, const Face& f, int32_t nv) {
+  Tet t = m.tet(f.tet);
+  t[f.local] = nv;
+  return t;
+}
+
+std::array<int32_t, 3> SortedFace(const Tet& t, int local) {
+  std::array<int32_t, 3> k = {t[kTetFaces[local][0]], t[kTetFaces[local][1]], t[kTetFaces[local][2]]};
+  std::sort(k.begin(), k.end());
+  return k;
+}
+
+// The boundary faces of cavity `cav` except `skip` (a split face on the exterior).
+void Boundary(const MutableMesh& m, const std::vector<int32_t>& cav, std::vector<Face>* out,
+              const std::array<int32_t, 3>* skip) {
+  out->clear();
+  for (int32_t t : cav)
+    for (int f = 0; f < 4; ++f) {
+      const int32_t n = m.neighbor(t, f);
+      if (n != kNoTet && std::find(cav.begin(), cav.end(), n) != cav.end()) continue;
+      if (skip && SortedFace(m.tet(t), f) == *skip) continue;
+      out->push_back({t, f});
+    }
+}
+
+// Whether the cone over `faces` from a new vertex gives back the cavity's region with its
+// interfaces: the faces form a closed surface of genus 0 (every edge in two faces, V - E + F = 2,
+// or an open disc around `split` when it was skipped), every cavity vertex lies on it, and two
+// faces of different labels meet only along an edge of the split face (`split`, when given).
+bool ConeIsSound(const MutableMesh& m, const std::vector<int32_t>& cav, const std::vector<Face>& faces,
+                 const std::array<int32_t, 3>* split, bool split_skipped) {
+  absl::flat_hash_map<uint64_t, std::pair<int, int32_t>> edges;  // edge -> (count, label or -1 mixed)
+  absl::flat_hash_map<int32_t, int> verts;
+  for (const Face& f : faces) {
+    const Tet& t = m.tet(f.tet);
+    const int32_t l = m.label(f.tet);
+    for (int k = 0; k < 3; ++k) {
+      const int32_t a = t[kTetFaces[f.local][k]], b = t[kTetFaces[f.local][(k + 1) % 3]];
+      ++verts[a];
+      auto [it, fresh] = edges.try_emplace(EdgeKey(a, b), 0, l);
+      ++it->second.first;
+      if (it->second.second != l) it->second.second = -1;
+    }
+  }
+  for (int32_t t : cav)
+    for (int32_t v : m.tet(t))
+      if (!verts.contains(v)) return false;  // a vertex would vanish inside the cavity
+  auto on_split = [&](uint64_t e) {
+    if (!split) return false;
+    for (int k = 0; k < 3; ++k)
+      if (EdgeKey((*split)[k], (*split)[(k + 1) % 3]) == e) return true;
+    return false;
+  };
+  int64_t E = 0;
+  for (const auto& [e, cl] : edges) {
+    ++E;
+    const bool open_ok = split_skipped && on_split(e);
+    if (cl.first != 2 && !(open_ok && cl.first == 1)) return false;
+    if (cl.second == -1 && !on_split(e)) return false;
+  }
+  const int64_t chi = int64_t(verts.size()) - E + int64_t(faces.size());
+  return chi == (split_skipped ? 1 : 2);
+}
+
+double WorstCone(const MutableMesh& m, const std::vector<Face>& faces, int32_t nv, int* worst) {
+  double q = 2e300;
+  for (size_t i = 0; i < faces.size(); ++i) {
+    const double qi = NewTetQuality(m.points(), Cone(m, faces[i], nv), m.measure());
+    if (qi < q) {
+      q = qi;
+      *worst = int(i);
+    }
+  }
+  return q;
+}
+
+}  // namespace
+
+bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int face,
+                         VertexCandidate* c) {
+  if (!ctx.allow_insertion) return false;
+  const std::vector<VertexClass>& cls = *ctx.classes;
+  std::vector<int32_t> cav = {t};
+  std::array<int32_t, 3> split{};
+  bool on_interface = false, skip_split = false;
+  int32_t parent = -1;
+  Vec3 start;
+  const Tet tv = m.tet(t);
+  if (face < 0) {
+    start = 0.25 * (m.points()[tv[0]] + m.points()[tv[1]] + m.points()[tv[2]] + m.points()[tv[3]]);
+  } else {
+    split = SortedFace(tv, face);
+    const int32_t u = m.neighbor(t, face);
+    on_interface = u == kNoTet || m.label(u) != m.label(t);
+    if (on_interface) {
+      if (!ctx.interface_operations) return false;
+      for (int32_t x : split)
+        if (parent < 0 && cls[x] == VertexClass::kSurface) parent = x;
+      if (parent < 0) return false;
+    }
+    if (u != kNoTet) cav.push_back(u);
+    skip_split = u == kNoTet;
+    start = (m.points()[split[0]] + m.points()[split[1]] + m.points()[split[2]]) / 3.0;
+  }
+  const int32_t nv = m.AddVertex(start);
+  if (nv < 0) return false;
+  std::vector<Face> faces;
+  const std::array<int32_t, 3>* split_ptr = face >= 0 ? &split : nullptr;
+  const std::array<int32_t, 3>* skip_ptr = skip_split ? &split : nullptr;
+  std::vector<int32_t> best_cav;
+  double best_q = kRefused;
+  for (int g = 0; g <= kMaxGrowth; ++g) {
+    Boundary(m, cav, &faces, skip_ptr);
+    int worst = 0;
+    const double q = WorstCone(m, faces, nv, &worst);
+    if (q > best_q && ConeIsSound(m, cav, faces, split_ptr, skip_split)) {
+      best_q = q;
+      best_cav = cav;
+    }
+    // Grow across the worst face, within its tet's label and not through an interface.
+    const Face& wf = faces[worst];
+    const int32_t n = m.neighbor(wf.tet, wf.local);
+    if (n == kNoTet || m.label(n) != m.label(wf.tet)) break;
+    bool joins_other_label = false;
+    for (int f = 0; f < 4; ++f) {
+      const int32_t x = m.neighbor(n, f);
+      if (x != kNoTet && m.label(x) != m.label(n) &&
+          std::find(cav.begin(), cav.end(), x) != cav.end())
+        joins_other_label = true;
+    }
+    if (joins_other_label || int(cav.size()) >= topology::kMaxCavity / 8) break;
+    cav.push_back(n);
+  }
+  if (best_q == kRefused) {
+    m.RemoveLastVertex();
+    return false;
+  }
+  Boundary(m, best_cav, &faces, skip_ptr);
+  c->new_tets.clear();
+  c->new_labels.clear();
+  for (const Face& f : faces) {
+    c->new_tets.push_back(Cone(m, f, nv));
+    c->new_labels.push_back(m.label(f.tet));
+  }
+  Vec3 pos = start;
+  double q = best_q;
+  if (!on_interface) {
+    q = topology::MaxMinVertexPosition(m.points(), nv, c->new_tets.data(), int(c->new_tets.size()),
+                                       m.measure(), &pos);
+  }
+  m.RemoveLastVertex();
+  if (q == kRefused) return false;
+  c->op = VertexOp::kCavityInsertion;
+  c->min_q = q;
+  c->old_tets = best_cav;
+  c->vertex = nv;
+  c->point = pos;
+  c->cls = on_interface ? VertexClass::kSurface : VertexClass::kInterior;
+  c->parent = parent;
+  c->target = -1;
+  c->split_a = c->split_b = -1;
+  c->volume_delta.clear();
+  return true;
+}
+
+}  // namespace tetflow::refinement
