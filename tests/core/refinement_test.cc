@@ -1,0 +1,294 @@
+// Aggressive mode's vertex operations (core/refinement): insertion on a patch keeps the surface
+// and every label's volume exactly; contraction never inverts a tet, never moves or removes a
+// corner and refuses to leave a vertex's class; labels and patches are kept; numbering keeps the
+// surviving vertices first, in order; and the pipeline in aggressive mode beats default mode.
+#include <algorithm>
+#include <map>
+#include <set>
+
+#include "gtest/gtest.h"
+#include "core/interfaces/interface_structure.h"
+#include "core/mesh/adjacency.h"
+#include "core/mesh/example_meshes.h"
+#include "core/mesh/orientation.h"
+#include "core/pipeline/pipeline.h"
+#include "core/refinement/refinement.h"
+#include "core/refinement/vertex_operation.h"
+#include "core/topology/edge_ring.h"
+#include "core/topology/sweep.h"
+#include "support/test_support.h"
+
+namespace tetflow {
+namespace {
+
+using refinement::VertexCandidate;
+using topology::MutableMesh;
+
+// Independent of the engine: per-label volume (signed) and the set of label pairs with a
+// common face, with the area of each pair's faces.
+std::map<int32_t, double> Volumes(const SegmentedMesh& m) {
+  std::map<int32_t, double> v;
+  for (size_t t = 0; t < m.tets.size(); ++t) {
+    const Tet& x = m.tets[t];
+    v[m.labels[t]] += Orient3d(m.points[x[0]], m.points[x[1]], m.points[x[2]], m.points[x[3]]) / 6;
+  }
+  return v;
+}
+
+std::map<std::pair<int32_t, int32_t>, double> PairAreas(const SegmentedMesh& m) {
+  auto nb = BuildTetNeighbors(m);
+  EXPECT_TRUE(nb.ok()) << nb.status();
+  std::map<std::pair<int32_t, int32_t>, double> a;
+  for (size_t t = 0; t < m.tets.size(); ++t)
+    for (int f = 0; f < 4; ++f) {
+      const int32_t n = (*nb)[t][f];
+      const int32_t l = m.labels[t], o = n == kNoTet ? 0 : m.labels[n];
+      if (l == o || (n != kNoTet && size_t(n) < t)) continue;
+      const Tet& x = m.tets[t];
+      const Vec3 &p = m.points[x[kTetFaces[f][0]]], &q = m.points[x[kTetFaces[f][1]]],
+                 &r = m.points[x[kTetFaces[f][2]]];
+      a[{std::min(l, o), std::max(l, o)}] += 0.5 * (q - p).cross(r - p).norm();
+    }
+  return a;
+}
+
+int64_t NotPositive(const SegmentedMesh& m) {
+  int64_t n = 0;
+  for (const Tet& t : m.tets)
+    n += CertainOrientation(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]) <= 0;
+  return n;
+}
+
+int Halves(int i, int, int) { return i < 1 ? 1 : 2; }
+
+// A mesh with its operation context: mutable mesh, interface, flips, vertex operations.
+struct Setup {
+  SegmentedMesh mesh;
+  InterfaceStructure iface;
+  MutableMesh m;
+  topology::FlipContext flips;
+  topology::VolumeBudget budget;
+  refinement::VertexOpContext ctx;
+};
+
+std::unique_ptr<Setup> MakeSetup(SegmentedMesh mesh) {
+  auto s = std::make_unique<Setup>();
+  s->mesh = std::move(mesh);
+  auto nb = BuildTetNeighbors(s->mesh);
+  EXPECT_TRUE(nb.ok());
+  auto is = BuildInterfaceStructure(s->mesh, *nb, 45.0);
+  EXPECT_TRUE(is.ok());
+  s->iface = std::move(*is);
+  auto mm = MutableMesh::Build(s->mesh, topology::FlipMeasure::kTargets);
+  EXPECT_TRUE(mm.ok());
+  s->m = std::move(*mm);
+  s->m.EnableVertexMoves(&s->mesh.points);
+  s->flips = topology::MakeFlipContext(s->m, s->iface, TopologyOptions{});
+  s->budget.Init(s->m, 1e-3);
+  s->flips.budget = &s->budget;
+  s->ctx.flips = &s->flips;
+  s->ctx.classes = &s->iface.vertex_class;
+  s->ctx.near_input = [](int32_t, const Vec3&) { return true; };
+  return s;
+}
+
+void Apply(Setup& s, const VertexCandidate& c) {
+  if (c.op != refinement::VertexOp::kContraction) ASSERT_EQ(s.m.AddVertex(c.point), c.vertex);
+  ASSERT_TRUE(s.m.Replace(c.old_tets.data(), int(c.old_tets.size()), c.new_tets.data(),
+                          c.new_labels.data(), int(c.new_tets.size()))
+                  .ok());
+  ASSERT_TRUE(s.m.CheckConsistency().ok());
+}
+
+// A tet with a face on the x = 1 interface of the two halves, and that face.
+std::pair<int32_t, int> InterfaceFace(const Setup& s) {
+  for (int32_t t = 0; t < s.m.num_slots(); ++t)
+    for (int f = 0; f < 4; ++f) {
+      const int32_t n = s.m.neighbor(t, f);
+      if (n != kNoTet && s.m.label(n) != s.m.label(t)) return {t, f};
+    }
+  return {-1, -1};
+}
+
+TEST(Refinement, FaceSplitOnAPatchKeepsTheSurfaceAndTheVolumesExactly) {
+  auto s = MakeSetup(testing::CubeGrid(3, Halves));
+  const auto vol0 = Volumes(s->mesh);
+  const auto area0 = PairAreas(s->mesh);
+  const auto [t, f] = InterfaceFace(*s);
+  ASSERT_GE(t, 0);
+  VertexCandidate c;
+  ASSERT_TRUE(refinement::EvalFaceSplit(s->ctx, s->m, t, f, &c));
+  EXPECT_EQ(c.cls, VertexClass::kSurface);
+  EXPECT_EQ(c.point.x(), 1.0);  // on the interface plane, exactly
+  const size_t n0 = s->mesh.points.size();
+  Apply(*s, c);
+  SegmentedMesh out = s->mesh;
+  s->m.Compact(out);
+  EXPECT_EQ(out.points.size(), n0 + 1);
+  EXPECT_EQ(NotPositive(out), 0);
+  const auto vol1 = Volumes(out);
+  for (auto [l, v] : vol0) EXPECT_NEAR(vol1.at(l), v, 1e-12) << "label " << l;
+  const auto area1 = PairAreas(out);
+  ASSERT_EQ(area1.size(), area0.size());
+  for (auto [p, a] : area0) EXPECT_NEAR(area1.at(p), a, 1e-12);
+}
+
+TEST(Refinement, EdgeSplitOnAPatchAndCavityInsertionKeepVolumesExactly) {
+  auto s = MakeSetup(testing::CubeGrid(3, Halves));
+  const auto vol0 = Volumes(s->mesh);
+  const auto [t, f] = InterfaceFace(*s);
+  ASSERT_GE(t, 0);
+  // An edge of the interface face whose ring crosses the interface: split on the segment.
+  topology::EdgeRing ring;
+  VertexCandidate c;
+  bool split = false;
+  for (const auto& e : kTetEdges) {
+    if (e[0] == f || e[1] == f) continue;  // both ends on the face
+    ASSERT_TRUE(topology::WalkEdgeRing(s->m, t, e[0], e[1], &ring));
+    if (refinement::EvalEdgeSplit(s->ctx, s->m, ring, &c) && c.cls == VertexClass::kSurface) {
+      split = true;
+      break;
+    }
+  }
+  ASSERT_TRUE(split);
+  EXPECT_EQ(c.point.x(), 1.0);
+  Apply(*s, c);
+  // A cavity insertion from the same face.
+  const auto [t2, f2] = InterfaceFace(*s);
+  VertexCandidate c2;
+  ASSERT_TRUE(refinement::EvalCavityInsertion(s->ctx, s->m, t2, f2, &c2));
+  EXPECT_EQ(c2.cls, VertexClass::kSurface);
+  Apply(*s, c2);
+  SegmentedMesh out = s->mesh;
+  s->m.Compact(out);
+  EXPECT_EQ(NotPositive(out), 0);
+  const auto vol1 = Volumes(out);
+  for (auto [l, v] : vol0) EXPECT_NEAR(vol1.at(l), v, 1e-12) << "label " << l;
+  EXPECT_EQ(PairAreas(out).size(), PairAreas(testing::CubeGrid(3, Halves)).size());
+}
+
+TEST(Refinement, ContractionRefusesToLeaveTheClassAndNeverTakesACorner) {
+  auto s = MakeSetup(testing::CubeGrid(3, Halves));
+  const auto& p = s->mesh.points;
+  auto id = [&](double x, double y, double z) {
+    for (size_t v = 0; v < p.size(); ++v)
+      if (p[v] == Vec3(x, y, z)) return int32_t(v);
+    return int32_t(-1);
+  };
+  const int32_t surface = id(1, 1, 1), interior = id(2, 1, 1);
+  int32_t corner = -1;
+  for (size_t v = 0; v < p.size() && corner < 0; ++v)
+    if (s->iface.vertex_class[v] == VertexClass::kFixed) corner = int32_t(v);
+  ASSERT_GE(corner, 0);
+  ASSERT_EQ(s->iface.vertex_class[surface], VertexClass::kSurface);
+  ASSERT_EQ(s->iface.vertex_class[interior], VertexClass::kInterior);
+  ASSERT_EQ(s->iface.vertex_class[corner], VertexClass::kFixed);
+  auto seed = [&](int32_t a, int32_t b) {
+    for (int32_t t = 0; t < s->m.num_slots(); ++t)
+      if (LocalIndex(s->m.tet(t), a) >= 0 && LocalIndex(s->m.tet(t), b) >= 0) return t;
+    return int32_t(-1);
+  };
+  VertexCandidate c;
+  // A surface vertex may not go onto an interior vertex (the interface would move off the
+  // patch); a corner never goes.
+  ASSERT_GE(seed(surface, interior), 0);
+  EXPECT_FALSE(refinement::EvalContraction(s->ctx, s->m, seed(surface, interior), surface, interior, &c));
+  for (int32_t t = 0; t < s->m.num_slots(); ++t)
+    if (LocalIndex(s->m.tet(t), corner) >= 0)
+      for (int32_t x : s->m.tet(t))
+        if (x != corner) EXPECT_FALSE(refinement::EvalContraction(s->ctx, s->m, t, corner, x, &c));
+  // A surface vertex onto a neighbour on its patch: the plane is kept, so no volume changes.
+  const int32_t on_patch = id(1, 2, 1);
+  ASSERT_GE(seed(surface, on_patch), 0);
+  ASSERT_TRUE(refinement::EvalContraction(s->ctx, s->m, seed(surface, on_patch), surface, on_patch, &c));
+  for (auto [l, dv] : c.volume_delta) EXPECT_NEAR(dv, 0, 1e-12);
+  // With the interface far from the input (near_input refusing), it is refused.
+  s->ctx.near_input = [](int32_t, const Vec3&) { return false; };
+  EXPECT_FALSE(refinement::EvalContraction(s->ctx, s->m, seed(surface, on_patch), surface, on_patch, &c));
+}
+
+TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
+  PhantomOptions po;
+  po.n = 6;
+  po.jitter = 0.3;
+  SegmentedMesh mesh = MakeVoxelPhantom(po);
+  const SegmentedMesh input = mesh;
+  auto nb = BuildTetNeighbors(mesh);
+  ASSERT_TRUE(nb.ok());
+  auto is = BuildInterfaceStructure(mesh, *nb, 45.0);
+  ASSERT_TRUE(is.ok());
+  InterfaceStructure iface = *is;
+  const size_t n0 = mesh.points.size();
+  VertexRecords rec{iface.vertex_class, std::vector<int32_t>(n0, 0), std::vector<int32_t>(n0, 0),
+                    std::vector<int32_t>(n0, 0)};
+  RefineOptions ro;
+  ro.quality_threshold = 3.0;  // every tet
+  ro.max_vertices = int64_t(1.3 * double(n0));
+  auto r = RefineMesh(mesh, iface, rec, [](int32_t, const Vec3&) { return true; }, ro, nullptr);
+  ASSERT_TRUE(r.ok()) << r.status();
+  int64_t contractions = 0, insertions = 0;
+  for (const auto& [k, v] : r->counters) {
+    if (k.rfind("contract_", 0) == 0) contractions += v;
+    if (k.rfind("split_", 0) == 0 || k.rfind("insert_", 0) == 0) insertions += v;
+  }
+  EXPECT_GT(contractions, 0);
+  EXPECT_GT(insertions, 0);
+  EXPECT_LE(mesh.points.size(), size_t(1.3 * double(n0)) + 1);
+  EXPECT_EQ(rec.cls.size(), mesh.points.size());
+  EXPECT_EQ(iface.vertex_class.size(), mesh.points.size());
+  EXPECT_EQ(NotPositive(mesh), 0);
+  ASSERT_TRUE(BuildTetNeighbors(mesh).ok());  // conforming
+  EXPECT_EQ(std::set<int32_t>(mesh.labels.begin(), mesh.labels.end()),
+            std::set<int32_t>(input.labels.begin(), input.labels.end()));
+  const auto a0 = PairAreas(input), a1 = PairAreas(mesh);
+  ASSERT_EQ(a0.size(), a1.size());
+  for (auto [pair, a] : a0) EXPECT_TRUE(a1.count(pair));
+  const auto v0 = Volumes(input), v1 = Volumes(mesh);
+  for (auto [l, v] : v0) EXPECT_NEAR(v1.at(l), v, 1e-3 * std::abs(v)) << "label " << l;
+  // Corners stay, exactly where they were.
+  std::set<std::array<double, 3>> out_points;
+  for (const Vec3& q : mesh.points) out_points.insert({q.x(), q.y(), q.z()});
+  for (size_t v = 0; v < n0; ++v)
+    if (is->vertex_class[v] == VertexClass::kFixed)
+      EXPECT_TRUE(out_points.count({input.points[v].x(), input.points[v].y(), input.points[v].z()}))
+          << "corner " << v << " moved or removed";
+  // Numbering: the surviving input vertices first, in input order, then the new ones.
+  size_t k = 0, survivors = 0;
+  for (size_t v = 0; v < n0 && k < mesh.points.size(); ++v)
+    if (mesh.points[k] == input.points[v]) ++k, ++survivors;
+  // (A contraction may also take back a vertex inserted before it.)
+  EXPECT_GE(survivors, n0 - size_t(contractions));
+  EXPECT_LT(survivors, n0);
+  std::set<std::array<double, 3>> in_points;
+  for (const Vec3& q : input.points) in_points.insert({q.x(), q.y(), q.z()});
+  for (size_t v = k; v < mesh.points.size(); ++v)
+    EXPECT_FALSE(in_points.count({mesh.points[v].x(), mesh.points[v].y(), mesh.points[v].z()}));
+}
+
+TEST(Refinement, AggressiveModeBeatsDefaultModeWithinTheFidelityBounds) {
+  PhantomOptions po;
+  po.n = 8;
+  po.jitter = 0.3;
+  const SegmentedMesh input = MakeVoxelPhantom(po);
+  SegmentedMesh def = input, agg = input;
+  ImproveOptions o;
+  o.threads = 2;
+  auto rd = Improve(def, o);
+  ASSERT_TRUE(rd.ok()) << rd.status();
+  o.mode = "aggressive";
+  auto ra = Improve(agg, o);
+  ASSERT_TRUE(ra.ok()) << ra.status();
+  EXPECT_EQ(def.points.size(), input.points.size());
+  EXPECT_LE(double(agg.points.size()), 1.3 * double(input.points.size()) + 1);
+  EXPECT_EQ(NotPositive(agg), 0);
+  ASSERT_TRUE(BuildTetNeighbors(agg).ok());
+  const auto v0 = Volumes(input), v1 = Volumes(agg);
+  for (auto [l, v] : v0) EXPECT_NEAR(v1.at(l), v, 1e-3 * std::abs(v)) << "label " << l;
+  EXPECT_EQ(PairAreas(agg).size(), PairAreas(input).size());
+  EXPECT_GT(ra->final.dihedral_min, rd->final.dihedral_min + 1.0);
+  EXPECT_LT(ra->final.dihedral_max, rd->final.dihedral_max);
+  EXPECT_GT(ra->final.q_min, rd->final.q_min);
+}
+
+}  // namespace
+}  // namespace tetflow
