@@ -13,6 +13,7 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "client/cpp/cli/cli_io.h"
 #include "client/cpp/cli/command.h"
 #include "core/io/mesh_io.h"
 
@@ -102,8 +103,7 @@ int RunBenchIo(const std::vector<std::string>& args) {
     ReadReport rep;
     auto mesh = ReadMesh(file, {}, &rep);
     if (!mesh.ok()) {
-      std::fprintf(stderr, "tetflow: %s\n", std::string(mesh.status().message()).c_str());
-      rc = kBadInput;
+      rc = ReportReadError(mesh.status());  // 3 bad content, 4 the file cannot be read
       continue;
     }
     const size_t nt = mesh->tets.size() ? mesh->tets.size() : mesh->triangles.size();

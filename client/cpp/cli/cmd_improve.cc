@@ -74,7 +74,7 @@ int RunImprove(const std::vector<std::string>& args) {
     const std::string key = absl::StrReplaceAll(name, {{"-", "_"}});
     if (auto s = SetOption(options, key, value.empty() ? "true" : value); !s.ok()) {
       std::fprintf(stderr, "tetflow improve: %s\n", std::string(s.message()).c_str());
-      return kUsage;
+      return kBadInput;  // an option refused (unknown name, value out of range): README's 3
     }
   }
   auto mesh = ReadMeshForCli(p.positional[0], p);
