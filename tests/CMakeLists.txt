@@ -33,6 +33,9 @@ if(TARGET tetflow)
   add_test(NAME meshio_cross_test
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/formats/meshio_cross_test.py $<TARGET_FILE:tetflow>)
   set_tests_properties(meshio_cross_test PROPERTIES LABELS formats TIMEOUT 300 SKIP_RETURN_CODE 77)
+  # Every local verb of the CLI with its exit codes and messages.
+  add_test(NAME cli_verbs_test COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/cli/cli_verbs_test.py $<TARGET_FILE:tetflow>)
+  set_tests_properties(cli_verbs_test PROPERTIES LABELS cli TIMEOUT 300)
 endif()
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/CMakeLists.txt)
   add_subdirectory(bench)
