@@ -122,7 +122,9 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
         break;
       }
       const double q0 = m.quality(t);
-      vctx.allow_insertion = options.insertion && in_use < options.max_vertices;
+      // Vertices are a budget: spent only on tets that miss the targets.
+      vctx.allow_insertion = options.insertion && in_use < options.max_vertices &&
+                             q0 < options.insertion_threshold;
       topology::BestOperation(fctx, t, &flip);
       double best = flip.op != topology::Op::kNone ? flip.min_q : kRefused;
       bool vertex_op = false;

@@ -39,6 +39,9 @@ struct RefineOptions {
   // Tets whose targets measure (topology::TargetsMeasure: 1 where Q >= 0.3 and the dihedral
   // angles are within 25..140 deg) is below this are worked on.
   double quality_threshold = 1.2;
+  // Insertion (which spends the growth budget) only for tets below this (1: those that miss a
+  // target); flips and contractions for every tet below quality_threshold.
+  double insertion_threshold = 1.0;
   int passes = 3;
   int64_t max_vertices = 0;  // insertion stops at this many vertices in use
   bool insertion = true;
