@@ -223,6 +223,7 @@ TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
                     std::vector<int32_t>(n0, 0)};
   RefineOptions ro;
   ro.quality_threshold = 3.0;  // every tet
+  ro.insertion_threshold = 3.0;
   ro.max_vertices = int64_t(1.3 * double(n0));
   auto r = RefineMesh(mesh, iface, rec, [](int32_t, const Vec3&) { return true; }, ro, nullptr);
   ASSERT_TRUE(r.ok()) << r.status();
@@ -288,6 +289,25 @@ TEST(Refinement, AggressiveModeBeatsDefaultModeWithinTheFidelityBounds) {
   EXPECT_GT(ra->final.dihedral_min, rd->final.dihedral_min + 1.0);
   EXPECT_LT(ra->final.dihedral_max, rd->final.dihedral_max);
   EXPECT_GT(ra->final.q_min, rd->final.q_min);
+}
+
+TEST(Refinement, AggressiveModeGivesTheSameMeshWhateverTheThreadCount) {
+  PhantomOptions po;
+  po.n = 6;
+  po.jitter = 0.3;
+  const SegmentedMesh input = MakeVoxelPhantom(po);
+  SegmentedMesh one = input, two = input;
+  ImproveOptions o;
+  o.mode = "aggressive";
+  o.outer_iterations = 2;
+  o.threads = 1;
+  ASSERT_TRUE(Improve(one, o).ok());
+  o.threads = 2;
+  ASSERT_TRUE(Improve(two, o).ok());
+  ASSERT_NE(one.points.size(), input.points.size());  // the vertex set did change
+  EXPECT_EQ(one.points, two.points);  // bit for bit
+  EXPECT_EQ(one.tets, two.tets);
+  EXPECT_EQ(one.labels, two.labels);
 }
 
 }  // namespace
