@@ -26,3 +26,13 @@ if(TARGET tetflow-server)
   add_test(NAME client_server_test COMMAND client_server_test)
   set_tests_properties(client_server_test PROPERTIES LABELS client TIMEOUT 600 SKIP_RETURN_CODE 77)
 endif()
+
+# The in-process server at its edges through the library and the raw stub (TLS, result files,
+# .gz / TetGen submits, malformed streams, size limits).
+if(TARGET tetflow_server_test_util)
+  add_executable(server_edges_test server_edges_test.cc)
+  target_link_libraries(server_edges_test PRIVATE tetflow_client tetflow_server_test_util tetflow_gtest_main)
+  target_include_directories(server_edges_test PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../server)
+  add_test(NAME server_edges_test COMMAND server_edges_test)
+  set_tests_properties(server_edges_test PROPERTIES LABELS client TIMEOUT 300 SKIP_RETURN_CODE 77)
+endif()
