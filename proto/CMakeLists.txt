@@ -1,6 +1,8 @@
-# tetflow_proto: the generated C++ messages and gRPC stubs of proto/tetflow/v1/*.proto.
+# tetflow_proto: the generated C++ messages and gRPC stubs of proto/tetflow/v1/*.proto (and of
+# the standard grpc.health.v1 schema, for the clients' health check).
 # Include as "tetflow/v1/tetflow.pb.h" / "tetflow/v1/tetflow.grpc.pb.h".
-file(GLOB TETFLOW_PROTOS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tetflow/v1/*.proto)
+file(GLOB TETFLOW_PROTOS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tetflow/v1/*.proto
+     ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/*.proto)
 set(TETFLOW_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${TETFLOW_PROTO_OUT})
 get_target_property(TETFLOW_GRPC_PLUGIN gRPC::grpc_cpp_plugin LOCATION)

@@ -7,6 +7,7 @@ endif()
 
 add_library(tetflow_server_lib STATIC
   auth.cc
+  job_access.cc
   job_manager.cc
   mesh_convert.cc
   server.cc

@@ -52,10 +52,16 @@ absl::StatusOr<std::string> TokenAuth::Authenticate(const grpc::ServerContext& c
   if (!enabled()) return std::string();
   const auto& md = context.client_metadata();
   auto it = md.find("authorization");
-  if (it == md.end())
+  if (it == md.end()) return AuthenticateHeader(nullptr);
+  const absl::string_view v(it->second.data(), it->second.size());
+  return AuthenticateHeader(&v);
+}
+
+absl::StatusOr<std::string> TokenAuth::AuthenticateHeader(const absl::string_view* authorization) const {
+  if (!enabled()) return std::string();
+  if (authorization == nullptr)
     return absl::UnauthenticatedError("missing 'authorization: Bearer TOKEN' metadata");
-  absl::string_view v(it->second.data(), it->second.size());
-  v = absl::StripAsciiWhitespace(v);
+  const absl::string_view v = absl::StripAsciiWhitespace(*authorization);
   if (!absl::StartsWithIgnoreCase(v, "bearer "))
     return absl::UnauthenticatedError("authorization metadata is not 'Bearer TOKEN'");
   const std::string token(absl::StripAsciiWhitespace(v.substr(7)));

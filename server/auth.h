@@ -21,6 +21,8 @@ class TokenAuth {
   bool enabled() const { return !tokens_.empty(); }
   // The caller's tenant, or UNAUTHENTICATED.
   absl::StatusOr<std::string> Authenticate(const grpc::ServerContext& context) const;
+  // The same from an `authorization` header value (gRPC metadata or HTTP), nullptr when absent.
+  absl::StatusOr<std::string> AuthenticateHeader(const absl::string_view* authorization) const;
 
  private:
   std::map<std::string, std::string> tokens_;  // token -> tenant

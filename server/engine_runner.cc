@@ -4,6 +4,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/pipeline/options.h"
 #include "core/pipeline/pipeline.h"
+#include "core/pipeline/schedule.h"
 #include "server/mesh_convert.h"
 #include "server/server.h"
 
@@ -21,11 +22,16 @@ JobRunner MakeEngineRunner(JobStore* store, int default_threads) {
     auto mesh = DecodeMesh(*blob);
     std::string().swap(*blob);
     if (!mesh.ok()) return mesh.status();
+    ProgressEstimate progress(options);
     auto r = Improve(
         *mesh, options,
         [&](const StepReport& report) {
           v1::StepEvent e;
           StepReportToProto(report, &e);
+          progress.Observe(report.step, report.iteration, report.step_seconds, report.elapsed_seconds,
+                           report.counters, report.surface_only);
+          e.set_progress(progress.fraction());
+          e.set_remaining_seconds(progress.remaining_seconds());
           on_step(e);
         },
         cancelled);

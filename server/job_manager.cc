@@ -57,6 +57,7 @@ absl::Status JobManager::AppendLocked(StoredJob& job, v1::JobEvent event) {
   }
   if (IsTerminal(job.job.state())) last_seq_.erase(job.job.job_id());
   else last_seq_[job.job.job_id()] = seq;
+  if (observer_) observer_(job.job, event);
   event_cv_.notify_all();
   return absl::OkStatus();
 }
@@ -82,7 +83,12 @@ absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to,
     job.job.clear_start_time();
     job.job.clear_current_step();
     job.job.clear_current_iteration();
+    job.job.clear_current_stats();
+    job.job.clear_progress();  // a re-run starts from the input again
+    job.job.clear_remaining_seconds();
   }
+  if (IsTerminal(to)) job.job.clear_remaining_seconds();
+  if (to == v1::SUCCEEDED) job.job.set_progress(1);
   if (IsTerminal(to)) SetNow(job.job.mutable_end_time());
   absl::Status s = AppendLocked(job, std::move(ev));
   if (!s.ok()) {
@@ -276,6 +282,9 @@ void JobManager::RunOne(const std::string& job_id) {
     if (run->stop.load() == int(Stop::kDelete)) return;
     run->job.job.set_current_step(step.step());
     run->job.job.set_current_iteration(step.iteration());
+    run->job.job.set_progress(step.progress());
+    run->job.job.set_remaining_seconds(step.remaining_seconds());
+    *run->job.job.mutable_current_stats() = step.stats();
     if (step.step() == "input") *run->job.job.mutable_initial_stats() = step.stats();
     v1::JobEvent ev;
     *ev.mutable_step() = step;

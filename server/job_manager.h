@@ -72,6 +72,11 @@ class JobManager {
   void Shutdown(absl::Duration grace);
   bool stopping() const { return stopping_.load(); }
 
+  // Called after every event is stored (state changes and steps), with the manager's lock held:
+  // keep it short and do not call back into the manager. Set before Start().
+  using EventObserver = std::function<void(const v1::Job& job, const v1::JobEvent& event)>;
+  void SetEventObserver(EventObserver observer) { observer_ = std::move(observer); }
+
   int queued() const;
   int running() const;
   JobStore* store() const { return store_; }
@@ -97,6 +102,7 @@ class JobManager {
   JobStore* const store_;
   const JobRunner runner_;
   const JobManagerOptions options_;
+  EventObserver observer_;
 
   mutable std::mutex mu_;
   std::condition_variable work_cv_;   // queue or stopping changed

@@ -124,6 +124,7 @@ void StepReportToProto(const StepReport& r, v1::StepEvent* o) {
   for (const auto& [l, d] : r.volume_drift) (*o->mutable_volume_drift())[l] = d;
   o->set_max_volume_drift(r.max_volume_drift);
   o->set_max_displacement(r.max_displacement);
+  o->set_max_interface_distance(r.max_interface_distance);
   for (const auto& [k, v] : r.counters) (*o->mutable_counters())[k] = v;
 }
 

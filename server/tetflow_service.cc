@@ -7,6 +7,7 @@
 #include "absl/strings/str_format.h"
 #include "core/io/mesh_io.h"
 #include "core/pipeline/options.h"
+#include "server/job_access.h"
 #include "server/mesh_convert.h"
 
 namespace tetflow::server {
@@ -33,14 +34,7 @@ grpc::Status ToGrpc(const absl::Status& s) {
 
 absl::StatusOr<StoredJob> TetflowService::Visible(const std::string& owner,
                                                   const std::string& job_id) {
-  if (job_id.empty()) return absl::InvalidArgumentError("job_id is empty");
-  auto j = store_->GetJob(job_id);
-  if (!j.ok() || j->owner != owner) {
-    if (j.ok() || absl::IsNotFound(j.status()))
-      return absl::NotFoundError(absl::StrCat("job '", job_id, "' not found"));
-    return j.status();
-  }
-  return j;
+  return VisibleJob(*store_, owner, job_id);
 }
 
 grpc::Status TetflowService::SubmitJob(grpc::ServerContext* ctx,
@@ -149,31 +143,13 @@ grpc::Status TetflowService::WatchJob(grpc::ServerContext* ctx, const v1::WatchJ
   auto j = Visible(*owner, req->job_id());
   if (!j.ok()) return ToGrpc(j.status());
   if (req->after_sequence() < 0) return grpc::Status(grpc::INVALID_ARGUMENT, "after_sequence is negative");
-  int64_t after = req->after_sequence();
-  for (;;) {
-    auto events = store_->ReadEvents(req->job_id(), after, kReplayBatch);
-    if (!events.ok()) return ToGrpc(events.status());
-    for (const v1::JobEvent& e : *events) {
-      if (!writer->Write(e)) return grpc::Status(grpc::CANCELLED, "watcher went away");
-      after = e.sequence();
-      if (e.has_state_change() && IsTerminal(e.state_change().state())) return grpc::Status::OK;
-    }
-    if (int(events->size()) == kReplayBatch) continue;
-    // Nothing more stored: is the job still there, and already over?
-    auto now = store_->GetJob(req->job_id());
-    if (!now.ok()) {
-      if (absl::IsNotFound(now.status())) return grpc::Status(grpc::NOT_FOUND, absl::StrCat("job '", req->job_id(), "' was deleted"));
-      return ToGrpc(now.status());
-    }
-    if (IsTerminal(now->job.state()) && now->job.last_sequence() <= after) return grpc::Status::OK;
-    if (now->job.last_sequence() > after) continue;
-    while (!jobs_->WaitForEvent(req->job_id(), after, absl::Now() + absl::Milliseconds(250))) {
-      if (ctx->IsCancelled()) return grpc::Status(grpc::CANCELLED, "watcher went away");
-      if (closing_) return grpc::Status(grpc::UNAVAILABLE, "server shutting down: watch again later");
-      auto again = store_->GetJob(req->job_id());  // deleted, or changed by another process
-      if (!again.ok() || again->job.last_sequence() > after) break;
-    }
-  }
+  return ToGrpc(FollowJobEvents(
+      *jobs_, req->job_id(), req->after_sequence(), [&](const v1::JobEvent& e) { return writer->Write(e); },
+      [&]() -> absl::Status {
+        if (ctx->IsCancelled()) return absl::CancelledError("watcher went away");
+        if (closing_) return absl::UnavailableError("server shutting down: watch again later");
+        return absl::OkStatus();
+      }));
 }
 
 grpc::Status TetflowService::CancelJob(grpc::ServerContext* ctx, const v1::CancelJobRequest* req,

@@ -15,8 +15,10 @@
 #include "absl/strings/str_replace.h"
 #include "client/cpp/cli/cli_io.h"
 #include "client/cpp/cli/command.h"
+#include "client/cpp/cli/progress_bar.h"
 #include "core/pipeline/options.h"
 #include "core/pipeline/pipeline.h"
+#include "core/pipeline/schedule.h"
 
 namespace tetflow::cli {
 namespace {
@@ -80,21 +82,23 @@ int RunImprove(const std::vector<std::string>& args) {
   auto mesh = ReadMeshForCli(p.positional[0], p);
   if (!mesh.ok()) return ReportReadError(mesh.status());
   const bool json = p.has("json"), quiet = p.has("quiet");
-  const bool tty = isatty(2);
   std::signal(SIGINT, OnSigint);
-  const int total_steps_hint = options.outer_iterations;
+  // Each step is printed once, on stdout; a terminal also gets a bar on stderr.
+  ProgressBar bar(!quiet);
+  ProgressEstimate progress(options);
   auto on_step = [&](const StepReport& r) {
+    bar.Clear();
     if (json) {
       std::cout << StepReportToJson(r).dump() << std::endl;
     } else {
       std::cout << StepReportOneLine(r) << std::endl;
     }
-    if (!quiet)
-      std::fprintf(stderr, tty ? "\r[round %d/%d] %-22s done, %.1fs elapsed   " : "[round %d/%d] %s done, %.1fs elapsed\n",
-                   r.iteration, total_steps_hint, r.step.c_str(), r.elapsed_seconds);
+    progress.Observe(r.step, r.iteration, r.step_seconds, r.elapsed_seconds, r.counters, r.surface_only);
+    bar.Draw(progress.fraction(), progress.remaining_seconds(),
+             absl::StrFormat("round %d %s, %.1fs", r.iteration, r.step, r.elapsed_seconds));
   };
   auto result = Improve(*mesh, options, on_step, [] { return g_interrupted.load(); });
-  if (!quiet && tty) std::fprintf(stderr, "\n");
+  bar.Clear();
   if (!result.ok()) {
     std::fprintf(stderr, "tetflow improve: %s\n", std::string(result.status().message()).c_str());
     if (absl::IsCancelled(result.status())) {

@@ -12,6 +12,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_replace.h"
 #include "absl/strings/strip.h"
+#include "client/cpp/cli/progress_bar.h"
 #include "client/cpp/cli/remote_common.h"
 #include "core/quality/stats.h"
 
@@ -172,15 +173,11 @@ int ExitCodeForJob(const std::string& verb, const v1::Job& job) {
   }
 }
 
-std::string StepLine(const v1::StepEvent& st) {
-  return absl::StrCat(absl::StrFormat("[%2d] %-22s %7.2fs ", st.iteration(), st.step(), st.step_seconds()),
-                      StatsOneLine(client::StatsFromProto(st.stats())),
-                      absl::StrFormat("  dV %.2e  disp %.3g", st.max_volume_drift(), st.max_displacement()));
-}
+std::string StepLine(const v1::StepEvent& st) { return StepReportOneLine(client::StepFromProto(st)); }
 
 nlohmann::json StepToJson(const v1::StepEvent& st) {
   nlohmann::json j = StepReportToJson(client::StepFromProto(st));
-  for (const char* k : {"max_interface_distance_over_h", "surface_only", "triangle_q_min",
+  for (const char* k : {"surface_only", "triangle_q_min",
                         "triangle_q_avg", "triangle_angle_min", "triangle_angle_max"})
     j.erase(k);
   return j;
@@ -217,6 +214,9 @@ nlohmann::json EventToJson(const v1::JobEvent& e) {
     j["step_seconds"] = st.step_seconds();
     j["max_volume_drift"] = st.max_volume_drift();
     j["max_displacement"] = st.max_displacement();
+    j["max_interface_distance_over_h"] = st.max_interface_distance();
+    j["progress"] = st.progress();
+    j["remaining_seconds"] = st.remaining_seconds();
     nlohmann::json counters = nlohmann::json::object();
     for (const auto& [k, v] : st.counters()) counters[k] = v;
     j["counters"] = counters;
@@ -247,6 +247,8 @@ nlohmann::json JobToJson(const v1::Job& job) {
   j["current_step"] = job.current_step();
   j["current_iteration"] = job.current_iteration();
   j["input_format"] = job.input_format();
+  j["progress"] = job.progress();
+  j["remaining_seconds"] = job.remaining_seconds();
   if (job.has_initial_stats())
     j["initial_stats"] = StatsToJson(client::StatsFromProto(job.initial_stats()), false);
   if (job.has_final_stats())
@@ -269,53 +271,17 @@ std::string JobLine(const v1::Job& j) {
                          quality);
 }
 
-namespace {
-// Where a step sits in the engine's schedule, for the progress bar.
-double Fraction(const v1::StepEvent& st, int outer_iterations) {
-  static const char* kSchedule[] = {"curve_fairing", "curve_regularization", "patch_fairing",
-                                    "patch_regularization", "interior_smoothing", "topology"};
-  if (st.step() == "input") return 0;
-  if (st.step() == "final") return 1;
-  int k = 5;
-  for (int i = 0; i < 6; ++i)
-    if (st.step() == kSchedule[i]) k = i;
-  const double f = (std::max(1, st.iteration()) - 1 + (k + 1) / 6.0) / std::max(1, outer_iterations);
-  return std::min(f, 0.99);
-}
-
-void DrawBar(double f, const std::string& text) {
-  const int width = 30;
-  const int filled = int(f * width + 0.5);
-  std::fprintf(stderr, "\r[%s%s] %3d%% %-40.40s", std::string(filled, '#').c_str(),
-               std::string(width - filled, '.').c_str(), int(f * 100 + 0.5), text.c_str());
-  std::fflush(stderr);
-}
-}  // namespace
-
 absl::StatusOr<v1::Job> WatchAndPrint(client::Client& c, const std::string& job_id, bool json,
                                       int64_t after_sequence, WatchStyle style, bool quiet,
                                       int* steps, int* rounds) {
-  const bool tty = isatty(fileno(stderr));
-  const bool bar = !quiet && tty && !(json && style == WatchStyle::kWatch);
-  int outer = 0;
-  if (!quiet) {
-    auto job = c.GetJob(job_id);
-    if (!job.ok()) return job.status();
-    auto it = job->options().find("outer_iterations");
-    if (it != job->options().end()) outer = std::atoi(it->second.c_str());
-    if (outer <= 0) {
-      auto opts = c.DescribeOptions();
-      if (opts.ok())
-        for (const auto& o : opts->options())
-          if (o.name() == "outer_iterations") outer = std::atoi(o.default_value().c_str());
-    }
-  }
-  bool bar_drawn = false;
+  // Each event is printed once, on stdout; a terminal also gets a bar on stderr (the job's
+  // progress and remaining time as the server estimates them).
+  ProgressBar bar(!quiet && !(json && style == WatchStyle::kWatch));
   int nsteps = 0, nrounds = 0;
   auto r = c.Wait(
       job_id,
       [&](const v1::JobEvent& e) {
-        if (bar_drawn) std::fprintf(stderr, "\r%*s\r", 80, "");  // clear the bar for the line
+        bar.Clear();
         if (e.has_step()) {
           ++nsteps;
           nrounds = std::max(nrounds, e.step().iteration());
@@ -333,19 +299,14 @@ absl::StatusOr<v1::Job> WatchAndPrint(client::Client& c, const std::string& job_
         } else if (e.has_step()) {
           std::cout << (json ? StepToJson(e.step()).dump() : StepLine(e.step())) << std::endl;
         }
-        if (bar && e.has_step()) {
-          DrawBar(Fraction(e.step(), outer),
-                  absl::StrFormat("%s it %d Qmin %.3f", e.step().step(), e.step().iteration(),
-                                  e.step().stats().q_min()));
-          bar_drawn = true;
-        } else if (!quiet && !tty && style == WatchStyle::kImprove && e.has_step()) {
-          std::fprintf(stderr, "[round %d/%d] %s done, %.1fs elapsed\n", e.step().iteration(),
-                       outer, e.step().step().c_str(), e.step().elapsed_seconds());
-        }
+        if (e.has_step())
+          bar.Draw(e.step().progress(), e.step().remaining_seconds(),
+                   absl::StrFormat("%s it %d Qmin %.3f", e.step().step(), e.step().iteration(),
+                                   e.step().stats().q_min()));
         return true;
       },
       after_sequence);
-  if (bar_drawn) std::fprintf(stderr, "\r%*s\r", 80, "");
+  bar.Clear();
   if (steps) *steps = nsteps;
   if (rounds) *rounds = nrounds;
   return r;

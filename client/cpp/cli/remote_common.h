@@ -64,7 +64,7 @@ absl::StatusOr<ParsedArgs> ReparseWithServerBooleans(client::Client& c, const st
                                      std::vector<std::string> booleans);
 
 // The human line of a step event: the local `improve` line ("[ 1] patch_fairing   0.12s Q min
-// ... dV ... disp ..."), without the interface distance, which the wire does not carry.
+// ... dV ... disp ... iface dist ...h").
 std::string StepLine(const v1::StepEvent& step);
 // StepReportToJson of the event, without the keys the wire does not carry.
 nlohmann::json StepToJson(const v1::StepEvent& step);

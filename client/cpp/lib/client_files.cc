@@ -17,10 +17,11 @@ absl::StatusOr<v1::Job> Client::SubmitFile(const std::string& path, const Submit
     f = FormatFromPath(path);
   }
   SubmitOptions o = options;
-  if (o.name.empty()) {
-    const size_t slash = path.find_last_of('/');
-    o.name = slash == std::string::npos ? path : path.substr(slash + 1);
-  }
+  // The file's own name tells the server its format (and names it in errors); `name` is only
+  // the job's label, the file name when not given.
+  const size_t slash = path.find_last_of('/');
+  const std::string file_name = slash == std::string::npos ? path : path.substr(slash + 1);
+  if (o.name.empty()) o.name = file_name;
   if (f == MeshFormat::kTetgen || options.read_locally) {
     ReadOptions ro;
     ro.format = f;
@@ -37,7 +38,7 @@ absl::StatusOr<v1::Job> Client::SubmitFile(const std::string& path, const Submit
   h.set_name(o.name);
   h.set_encoding(v1::MESH_ENCODING_FILE);
   h.set_format(options.format);
-  h.set_file_name(o.name);
+  h.set_file_name(file_name);
   h.set_expected_bytes(size);
   h.set_request_id(o.request_id.empty() ? NewRequestId() : o.request_id);
   std::string buf(options_.chunk_bytes, '\0');

@@ -103,6 +103,7 @@ StepReport StepFromProto(const v1::StepEvent& e) {
   for (const auto& [label, d] : e.volume_drift()) r.volume_drift[label] = d;
   r.max_volume_drift = e.max_volume_drift();
   r.max_displacement = e.max_displacement();
+  r.max_interface_distance = e.max_interface_distance();
   for (const auto& [k, v] : e.counters()) r.counters[k] = v;
   return r;
 }
@@ -359,6 +360,17 @@ absl::StatusOr<v1::ServerInfo> Client::GetServerInfo() {
   grpc::Status s = Unary([&](grpc::ClientContext* ctx) { return stub_->GetServerInfo(ctx, v1::GetServerInfoRequest(), &resp); });
   if (!s.ok()) return FromGrpc(s);
   return resp;
+}
+
+absl::StatusOr<std::string> Client::Health(const std::string& service) {
+  grpc::ClientContext ctx;
+  Prepare(ctx, options_.deadline_seconds);
+  grpc::health::v1::HealthCheckRequest req;
+  req.set_service(service);
+  grpc::health::v1::HealthCheckResponse resp;
+  grpc::Status s = grpc::health::v1::Health::NewStub(channel_)->Check(&ctx, req, &resp);
+  if (!s.ok()) return FromGrpc(s);
+  return grpc::health::v1::HealthCheckResponse::ServingStatus_Name(resp.status());
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "core/io/mesh_io.h"
+#include "grpc/health/v1/health.grpc.pb.h"
 #include "core/mesh/segmented_mesh.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/stats.h"
@@ -158,6 +159,10 @@ class Client {
   // --- server
   absl::StatusOr<v1::DescribeOptionsResponse> DescribeOptions();
   absl::StatusOr<v1::ServerInfo> GetServerInfo();
+  // grpc.health.v1 Check of `service` ("" = the whole server, "tetflow.v1.Tetflow"): "SERVING",
+  // "NOT_SERVING" (e.g. shutting down), ... One attempt within the call deadline, no retries: an
+  // unreachable server is UNAVAILABLE at once. Needs no token.
+  absl::StatusOr<std::string> Health(const std::string& service = "");
 
   const ConnectOptions& options() const { return options_; }
   v1::Tetflow::Stub& stub() { return *stub_; }

@@ -114,7 +114,8 @@ def test_wait_with_progress_bar(client, grid, capsys):
     j = client.submit(grid[3], **FAST)
     info = j.wait(progress=True)
     assert info.state == "SUCCEEDED"
-    assert "step" in capsys.readouterr().err  # tqdm wrote its bar to stderr
+    err = capsys.readouterr().err  # tqdm's bar, in percent of the job's work
+    assert "100%" in err and "ETA" in err, err
     j.delete()
 
 

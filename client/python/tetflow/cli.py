@@ -86,7 +86,8 @@ def _watch(client, job_id, as_json, after=0, improve=False, quiet=False):
     bar = None
     if not quiet and not (as_json and not improve) and sys.stderr.isatty():
         from tqdm import tqdm
-        bar = tqdm(total=None, unit="step", file=sys.stderr, leave=False)
+        bar = tqdm(total=100, unit="%", file=sys.stderr, leave=False,
+                   bar_format="{percentage:3.0f}%|{bar}| {postfix}")
     try:
         for ev in client.events(job_id, after):
             if bar is not None:
@@ -97,15 +98,21 @@ def _watch(client, job_id, as_json, after=0, improve=False, quiet=False):
                 print(json.dumps(convert.step_json(ev)) if as_json else convert.one_line(ev),
                       flush=True)
             if bar is not None and ev.kind == "step":
-                bar.update(1)
-                bar.set_postfix_str("%s it %d Qmin %.3f" % (ev.step, ev.iteration,
-                                                            (ev.stats or {}).get("Q_min", 0)))
+                bar.update(max(0.0, 100.0 * ev.progress - bar.n))
+                bar.set_postfix_str("ETA %s  %s it %d Qmin %.3f" % (
+                    _duration(ev.remaining_seconds), ev.step, ev.iteration,
+                    (ev.stats or {}).get("Q_min", 0)))
     finally:
         if bar is not None:
             bar.close()
     info = client.get(job_id)
     raise_for_state(info)
     return info
+
+
+def _duration(seconds: float) -> str:
+    t = int(round(seconds))
+    return "%dm%02ds" % (t // 60, t % 60) if t >= 60 else "%ds" % t
 
 
 def _job_line(j) -> str:

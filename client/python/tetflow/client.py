@@ -324,6 +324,13 @@ class Client:
                                            cat(tv, np.int32).reshape(-1, 4), cat(tl, np.int32))
 
 
+def _duration(seconds: float) -> str:
+    t = int(round(seconds))
+    if t >= 3600:
+        return "%dh%02dm" % (t // 3600, t // 60 % 60)
+    return "%dm%02ds" % (t // 60, t % 60) if t >= 60 else "%ds" % t
+
+
 def _format_for_path(path: str) -> str:
     p = path[:-3] if path.endswith(".gz") else path
     return pathlib.Path(p).suffix.lstrip(".").lower() or "mesh"
@@ -353,16 +360,15 @@ class Job:
         return self.client.events(self.job_id, after_sequence)
 
     def wait(self, progress: bool = False, check: bool = True, on_event=None) -> JobInfo:
-        """Watches until the job is terminal. ``progress``: a tqdm bar (one tick per step).
-        With ``check``, a failed or cancelled job raises JobFailed / JobCancelled carrying the
+        """Watches until the job is terminal. ``progress``: a tqdm bar in percent of the job's
+        work, with the server's estimate of the time left (from the engine's schedule). With
+        ``check``, a failed or cancelled job raises JobFailed / JobCancelled carrying the
         server's reason."""
         bar = None
         if progress:
             from tqdm import tqdm
-            iters = int(self.info().options.get("outer_iterations", 0) or 0) or None
-            # input + 6 steps per outer iteration + final (the engine's schedule, as reported)
-            bar = tqdm(total=(2 + 6 * iters) if iters else None, unit="step",
-                       desc=self.job_id[:12], leave=True)
+            bar = tqdm(total=100, unit="%", desc=self.job_id[:12], leave=True,
+                       bar_format="{desc}: {percentage:3.0f}%|{bar}| {postfix}")
         try:
             for ev in self.events():
                 if on_event:
@@ -370,17 +376,12 @@ class Job:
                 if bar is not None:
                     if ev.kind == "step":
                         s = ev.stats or {}
-                        if bar.total is not None and bar.n >= bar.total:
-                            bar.total = bar.n + 1
-                        bar.update(1)
-                        bar.set_postfix_str("%s Qmin %.3f dih %.1f..%.1f" % (
-                            ev.step, s.get("Q_min", 0), s.get("dihedral_min", 0),
-                            s.get("dihedral_max", 0)))
+                        bar.update(max(0.0, 100.0 * ev.progress - bar.n))
+                        bar.set_postfix_str("ETA %s  %s Qmin %.3f dih %.1f..%.1f" % (
+                            _duration(ev.remaining_seconds) if ev.progress < 1 else "0s", ev.step,
+                            s.get("Q_min", 0), s.get("dihedral_min", 0), s.get("dihedral_max", 0)))
                     else:
                         bar.set_description("%s %s" % (self.job_id[:12], ev.state))
-            if bar is not None and bar.total is not None:
-                bar.total = bar.n  # the run's real step count (disabled steps, early stop)
-                bar.refresh()
         finally:
             if bar is not None:
                 bar.close()
@@ -392,7 +393,13 @@ class Job:
     def result(self, path=None, *, meshio: bool = False, format: Optional[str] = None,
                binary: bool = False, gzip: Optional[bool] = None):
         """The result mesh: written to ``path`` (format from its extension, or ``format``) and
-        the path returned; else MeshArrays (points, tets, labels), or a meshio.Mesh."""
+        the path returned; else MeshArrays (points, tets, labels), or a meshio.Mesh. TetGen
+        (``x.node`` / ``x.ele``, two files the server cannot send as one) is written here from
+        the arrays: ``x.node`` and ``x.ele``, the .node path returned."""
+        if path is not None and (format in ("tetgen", "node", "ele") or
+                                 (format is None and meshdata.is_tetgen_path(path))):
+            _, arrays = self.client.fetch(self.job_id)
+            return meshdata.write_tetgen(arrays, path)
         if path is not None:
             path = str(path)
             fmt = format or _format_for_path(path)

@@ -67,6 +67,8 @@ class JobInfo:
     current_step: str
     current_iteration: int
     input_format: str
+    progress: float = 0.0           # 0..1, from the engine's schedule (1 once SUCCEEDED)
+    remaining_seconds: float = 0.0  # RUNNING: estimated seconds left as of the latest step
     raw: object = dataclasses.field(repr=False, default=None)
 
     @property
@@ -86,7 +88,8 @@ class JobInfo:
             initial_stats=stats_to_dict(j.initial_stats) if j.HasField("initial_stats") else None,
             final_stats=stats_to_dict(j.final_stats) if j.HasField("final_stats") else None,
             last_sequence=j.last_sequence, attempts=j.attempts, current_step=j.current_step,
-            current_iteration=j.current_iteration, input_format=j.input_format, raw=j)
+            current_iteration=j.current_iteration, input_format=j.input_format,
+            progress=j.progress, remaining_seconds=j.remaining_seconds, raw=j)
 
 
 @dataclasses.dataclass
@@ -112,6 +115,9 @@ class Event:
     max_displacement: float = 0.0
     counters: Dict[str, int] = dataclasses.field(default_factory=dict)
     attempt: int = 0
+    max_interface_distance: float = 0.0  # in input mean edge lengths
+    progress: float = 0.0                # the job's, after this step (0..1)
+    remaining_seconds: float = 0.0
     raw: object = dataclasses.field(repr=False, default=None)
 
     @property
@@ -139,7 +145,10 @@ class Event:
             d.update(type="step", step=self.step, iteration=self.iteration,
                      elapsed_seconds=self.elapsed_seconds, step_seconds=self.step_seconds,
                      max_volume_drift=self.max_volume_drift,
-                     max_displacement=self.max_displacement, counters=dict(self.counters),
+                     max_displacement=self.max_displacement,
+                     max_interface_distance_over_h=self.max_interface_distance,
+                     progress=self.progress, remaining_seconds=self.remaining_seconds,
+                     counters=dict(self.counters),
                      stats={k: v for k, v in s.items() if k != "dihedral_histogram"})
         return d
 
@@ -159,19 +168,20 @@ class Event:
                    step_seconds=st.step_seconds, stats=stats_to_dict(st.stats),
                    volume_drift={int(k): v for k, v in sorted(st.volume_drift.items())},
                    max_volume_drift=st.max_volume_drift, max_displacement=st.max_displacement,
-                   counters=dict(st.counters), attempt=st.attempt, raw=e)
+                   counters=dict(st.counters), attempt=st.attempt,
+                   max_interface_distance=st.max_interface_distance, progress=st.progress,
+                   remaining_seconds=st.remaining_seconds, raw=e)
 
 
 def one_line(ev: Event) -> str:
-    """The human line of a step: the same text as the C++ CLI's (and the local `improve`'s, less
-    the interface distance, which the wire does not carry)."""
+    """The human line of a step: the same text as the C++ CLI's (and the local `improve`'s)."""
     s = ev.stats or {}
     return ("[%2d] %-22s %7.2fs Q min %.4f avg %.4f  Q<0.2 %d  dihedral %.2f..%.2f  <10deg %d  "
-            "inverted %d  dV %.2e  disp %.3g"
+            "inverted %d  dV %.2e  disp %.3g  iface dist %.3fh"
             % (ev.iteration, ev.step, ev.step_seconds, s.get("Q_min", 0), s.get("Q_avg", 0),
                s.get("Q_lt_0.2", 0), s.get("dihedral_min", 0), s.get("dihedral_max", 0),
                s.get("min_dihedral_lt_10", 0), s.get("inverted", 0), ev.max_volume_drift,
-               ev.max_displacement))
+               ev.max_displacement, ev.max_interface_distance))
 
 
 def step_json(ev: Event) -> dict:
@@ -181,4 +191,5 @@ def step_json(ev: Event) -> dict:
             "stats": {k: v for k, v in (ev.stats or {}).items() if k != "dihedral_histogram"},
             "volume_drift": {str(k): v for k, v in ev.volume_drift.items()},
             "max_volume_drift": ev.max_volume_drift, "max_displacement": ev.max_displacement,
+            "max_interface_distance_over_h": ev.max_interface_distance,
             "counters": dict(ev.counters)}

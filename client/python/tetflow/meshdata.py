@@ -113,3 +113,32 @@ def read_bytes(data: bytes, fmt: str) -> MeshArrays:
         p = pathlib.Path(tmp) / ("result" + suffix)
         p.write_bytes(data)
         return read(p)
+
+
+TETGEN_EXTS = (".node", ".ele")
+
+
+def is_tetgen_path(path) -> bool:
+    return str(path).lower().endswith(TETGEN_EXTS)
+
+
+def write_tetgen(arrays: MeshArrays, path) -> str:
+    """Writes ``STEM.node`` and ``STEM.ele`` (1-based, the region label as the .ele attribute,
+    as ``tetflow convert`` writes them) for a path ending in .node or .ele; returns the .node
+    path. Each file is written to a temporary and renamed, so no half-written file is left."""
+    path = str(path)
+    if not is_tetgen_path(path):
+        raise ValueError("%s: a TetGen path ends in .node or .ele" % path)
+    stem = path[: path.rfind(".")]
+    pts, tets, labels = arrays.points, arrays.tets, arrays.labels
+    node = ["%d 3 0 0\n" % len(pts)]
+    node += ["%d %r %r %r\n" % (i + 1, float(p[0]), float(p[1]), float(p[2])) for i, p in enumerate(pts)]
+    ele = ["%d 4 1\n" % len(tets)]
+    ele += ["%d %d %d %d %d %d\n" % (i + 1, t[0] + 1, t[1] + 1, t[2] + 1, t[3] + 1, lab)
+            for i, (t, lab) in enumerate(zip(tets.tolist(), labels.tolist()))]
+    for ext, lines in ((".node", node), (".ele", ele)):
+        tmp = stem + ext + ".part"
+        with open(tmp, "w") as f:
+            f.writelines(lines)
+        os.replace(tmp, stem + ext)
+    return stem + ".node"
