@@ -23,9 +23,16 @@ std::vector<PlannedStep> PlannedSchedule(const ImproveOptions& o, bool surface_o
       s.push_back({"interior_smoothing", it});
     if (topology) s.push_back({"topology", it});
   }
-  if (!surface_only && o.polish && o.topology && o.interior_smoothing)
-    s.push_back({"polish", std::max(1, o.outer_iterations)});
-  s.push_back({"final", std::max(1, o.outer_iterations)});
+  int last = o.outer_iterations;
+  // Aggressive mode: rounds of refinement, each followed by the max-min step.
+  if (o.mode == "aggressive" && !surface_only && o.topology)
+    for (int r = 1; r <= o.aggressive_rounds; ++r) {
+      ++last;
+      s.push_back({"refinement", last});
+      if (o.interior_smoothing && o.interior_iterations > 0) s.push_back({"interior_smoothing", last});
+    }
+  if (!surface_only && o.polish && o.topology && o.interior_smoothing) s.push_back({"polish", std::max(1, last)});
+  s.push_back({"final", std::max(1, last)});
   return s;
 }
 
@@ -45,12 +52,15 @@ void ProgressEstimate::Observe(const std::string& step, int iteration, double st
     return;
   }
   if (step != "input") {
-    // The next planned step of that name and round; a round cut short skips ahead.
-    for (int i = pos_ + 1; i < int(planned_.size()); ++i)
-      if (planned_[i].step == step && planned_[i].iteration == iteration) {
-        pos_ = i;
-        break;
-      }
+    // The next planned step of that name and round. After rounds cut short (stop_when_stalled)
+    // the steps that follow them come with smaller round numbers than planned: then the next
+    // planned step of that name in a later round.
+    int found = -1;
+    for (int i = pos_ + 1; i < int(planned_.size()) && found < 0; ++i)
+      if (planned_[i].step == step && planned_[i].iteration == iteration) found = i;
+    for (int i = pos_ + 1; i < int(planned_.size()) && found < 0; ++i)
+      if (planned_[i].step == step && planned_[i].iteration >= iteration) found = i;
+    if (found >= 0) pos_ = found;
     last_seconds_[step] = step_seconds;
     run_seconds_ += step_seconds;
     ++run_steps_;

@@ -64,6 +64,7 @@ TEST(PlannedSchedule, EqualsTheStepsImproveReports) {
       {"no staircase detection, no interior", {{"outer_iterations", "2"}, {"staircase_detection", "false"},
                                                {"interior_smoothing", "false"}}},
       {"polish off, 3 rounds", {{"outer_iterations", "3"}, {"polish", "false"}}},
+      {"aggressive, 1 + 2 rounds", {{"outer_iterations", "1"}, {"mode", "aggressive"}, {"aggressive_rounds", "2"}}},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.what);
@@ -111,8 +112,8 @@ TEST(ProgressEstimate, AnEarlyStopSkipsTheRestOfTheRounds) {
   EXPECT_EQ(est.steps_done(), 2);
   const double left_in_round_1 = est.remaining_seconds();
   EXPECT_GT(left_in_round_1, 0);
-  // Stalled after round 1: the engine goes on with the polish.
-  est.Observe("polish", 3, 1.0, 3.0, {}, false);
+  // Stalled after round 1: the engine goes on with the polish, numbered as round 1.
+  est.Observe("polish", 1, 1.0, 3.0, {}, false);
   EXPECT_EQ(est.steps_done(), planned - 1);
   EXPECT_LT(est.remaining_seconds(), left_in_round_1);
   est.Observe("final", 3, 0, 3.0, {}, false);

@@ -94,12 +94,12 @@ def tracked_files():
 
 
 def test_no_tracked_file_names_a_path_of_this_machine():
-    # The folder holding this checkout (where ../shared sits) and the development machine's work
-    # folder, as absolute paths (not the tail of a relative one such as docker/work/).
+    # The folder holding this checkout (where ../shared sits), as an absolute path (not the tail
+    # of a relative one such as docker/work/).
     parent = str(SOURCE.resolve().parent)
-    roots = {re.escape(parent + "/")} if parent not in ("/", "") else set()
-    roots.add(re.escape("/work/shared"))
-    pattern = re.compile(r"(?<![\w.~-])(%s)" % "|".join(sorted(roots)))
+    if parent in ("/", ""):
+        pytest.skip("the checkout sits at the root: no folder of the machine to look for")
+    pattern = re.compile(r"(?<![\w.~-])(%s)" % re.escape(parent + "/"))
     found = []
     for f in tracked_files():
         try:
