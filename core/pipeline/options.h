@@ -23,6 +23,7 @@ struct ImproveOptions {
   int outer_iterations = 6;        // geometric + topological rounds
   bool stop_when_stalled = true;   // stop early when a round no longer improves min quality
   int threads = 0;                 // 0 = all cores; the result does not depend on it
+  bool untangle = false;           // repair tangled (folded) input before improving it
 
   // --- interface structure (paper §2.2)
   double feature_angle = 70.0;     // degrees; sharper edges inside a patch become curves (dangling chains pruned)
