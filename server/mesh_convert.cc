@@ -148,6 +148,12 @@ absl::Status MeshAssembler::Add(const v1::MeshChunk& c) {
 absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
                                                     std::string* format_name) {
   const bool file = h.encoding() == v1::MESH_ENCODING_FILE;
+  // A tangled mesh is refused at submit unless the job asks for untangling.
+  bool untangle = false;
+  if (auto it = h.options().find("untangle"); it != h.options().end()) {
+    ImproveOptions o;
+    untangle = SetOption(o, "untangle", it->second).ok() && o.untangle;
+  }
   const bool has_arrays = !coordinates_.empty() || !tet_vertices_.empty() || !tet_labels_.empty() ||
                           !triangle_vertices_.empty() || !triangle_labels_.empty();
   if (file) {
@@ -155,6 +161,7 @@ absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
       return absl::InvalidArgumentError("encoding is MESH_ENCODING_FILE but chunks carry arrays");
     if (file_data_.empty()) return absl::InvalidArgumentError("no file_data received");
     ReadOptions ro;
+    ro.validate.allow_tangled = untangle;
     if (!h.format().empty()) {
       auto f = ParseFormatName(h.format());
       if (!f.ok()) return absl::InvalidArgumentError(absl::StrCat("header.format: ", f.status().message()));
@@ -209,8 +216,10 @@ absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
   m.triangle_labels = std::move(triangle_labels_);
   if (!m.triangles.empty() && m.triangle_labels.empty()) m.triangle_labels.assign(ntri, 0);
   ValidateReport rep;
+  ValidateOptions vo = ReadOptions{}.validate;
+  vo.allow_tangled = untangle;
   absl::Status s = ValidateAndOrient(
-      m, ReadOptions{}.validate,
+      m, vo,
       [](size_t t) { return absl::StrCat("tet_vertices[", 4 * t, "..", 4 * t + 3, "]"); }, &rep);
   if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat("arrays: ", s.message()));
   return m;

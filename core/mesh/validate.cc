@@ -1,6 +1,7 @@
 #include "core/mesh/validate.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -57,39 +58,26 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
         At(where, t), tet[0] + 1, tet[1] + 1, tet[2] + 1, tet[3] + 1);
   };
   const int64_t nt = static_cast<int64_t>(mesh.tets.size());
-  int64_t first_bad = nt, reoriented = 0, degenerate = 0;
-#pragma omp parallel for schedule(static) reduction(min : first_bad) \
-    reduction(+ : reoriented, degenerate)
+  int64_t first_bad = nt;
+#pragma omp parallel for schedule(static) reduction(min : first_bad)
   for (int64_t t = 0; t < nt; ++t) {
-    Tet& tet = mesh.tets[t];
+    const Tet& tet = mesh.tets[t];
     bool ok = mesh.labels[t] >= 1;
     for (int i = 0; i < 4; ++i) {
       ok &= tet[i] >= 0 && tet[i] < nv;
       for (int j = 0; j < i; ++j) ok &= tet[i] != tet[j];
     }
-    if (!ok) {
-      first_bad = std::min(first_bad, t);
-      continue;
-    }
-    const int s = CertainOrientation(mesh.points[tet[0]], mesh.points[tet[1]],
-                                     mesh.points[tet[2]], mesh.points[tet[3]]);
-    if (s < 0) {
-      std::swap(tet[2], tet[3]);
-      ++reoriented;
-    } else if (s == 0) {
-      if (!options.allow_degenerate) first_bad = std::min(first_bad, t);
-      else ++degenerate;
-    }
+    if (!ok) first_bad = std::min(first_bad, t);
   }
   if (first_bad < nt)
     return absl::InvalidArgumentError(tet_problem(static_cast<size_t>(first_bad)));
-  r.reoriented = static_cast<size_t>(reoriented);
-  r.degenerate = static_cast<size_t>(degenerate);
   for (size_t i = 0; i < mesh.triangles.size(); ++i)
     for (int32_t v : mesh.triangles[i])
       if (v < 0 || v >= nv)
         return absl::InvalidArgumentError(absl::StrFormat(
             "triangle %d: vertex index %d is out of range 1..%d", i + 1, int64_t{v} + 1, nv));
+  // Face matching on the file's vertex order (it does not depend on orientation): a face shared
+  // by 3+ tets or a duplicate tet is a mesh no step can work on, refused here with the tets.
   FaceMatchError fe;
   auto nb = BuildTetNeighbors(mesh, &fe);
   if (!nb.ok()) {
@@ -99,10 +87,179 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
       for (int32_t t : fe.tets) parts.push_back(At(where, t));
       msg += absl::StrCat("; ", absl::StrJoin(parts, ", "));
     }
-    return absl::InvalidArgumentError(msg);
+    return absl::InvalidArgumentError(
+        absl::StrCat(msg, " (the mesh is not conforming: every face must bound at most two tets)"));
   }
+  size_t flipped = 0;
+  if (absl::Status s = OrientConsistently(mesh, *nb, &flipped, where); !s.ok()) return s;
+  r.reoriented = flipped;
+  const TangleReport tangle = FindTangle(mesh, *nb);
+  if (tangle.degenerate > 0 && !options.allow_degenerate && !options.allow_tangled) {
+    for (int64_t t = 0; t < nt; ++t) {
+      const Tet& tet = mesh.tets[t];
+      if (CertainOrientation(mesh.points[tet[0]], mesh.points[tet[1]], mesh.points[tet[2]],
+                             mesh.points[tet[3]]) == 0)
+        return absl::InvalidArgumentError(tet_problem(static_cast<size_t>(t)));
+    }
+  }
+  if (tangle.inverted > 0 && !options.allow_tangled)
+    return absl::InvalidArgumentError(DescribeTangle(mesh, tangle, where));
+  r.degenerate = static_cast<size_t>(tangle.degenerate);
+  r.inverted = static_cast<size_t>(tangle.inverted);
+  r.folded_faces = static_cast<size_t>(tangle.folded_faces);
   if (neighbors) *neighbors = *std::move(nb);
   return absl::OkStatus();
+}
+
+namespace {
+
+// Whether face (a, b, c) of one tet and face (d, e, f) of its neighbour (the same three
+// vertices) are listed in the same cyclic order, i.e. the two tets induce the same
+// orientation on it (an inconsistent pair).
+bool SameCyclicOrder(const std::array<int32_t, 3>& x, const std::array<int32_t, 3>& y) {
+  for (int k = 0; k < 3; ++k)
+    if (y[k] == x[0]) return y[(k + 1) % 3] == x[1];
+  return false;
+}
+
+std::array<int32_t, 3> FaceOf(const Tet& t, int f) {
+  return {t[kTetFaces[f][0]], t[kTetFaces[f][1]], t[kTetFaces[f][2]]};
+}
+
+int FaceIndexOf(const TetNeighbors& nb, int32_t u, int32_t t) {
+  for (int g = 0; g < 4; ++g)
+    if (nb[u][g] == t) return g;
+  return -1;
+}
+
+}  // namespace
+
+absl::Status OrientConsistently(SegmentedMesh& mesh, TetNeighbors& nb, size_t* flipped,
+                                const TetLocator& where) {
+  const int32_t nt = static_cast<int32_t>(mesh.tets.size());
+  // flip[t]: 0/1 relative to the component's root; -1 not reached yet.
+  std::vector<int8_t> flip(nt, -1);
+  std::vector<int32_t> component(nt, -1), queue;
+  std::vector<double> component_volume;  // signed 6V with the flips relative to the root
+  queue.reserve(1024);
+  for (int32_t root = 0; root < nt; ++root) {
+    if (flip[root] >= 0) continue;
+    const int32_t c = static_cast<int32_t>(component_volume.size());
+    component_volume.push_back(0);
+    flip[root] = 0;
+    component[root] = c;
+    queue.assign(1, root);
+    for (size_t head = 0; head < queue.size(); ++head) {
+      const int32_t t = queue[head];
+      const Tet& tt = mesh.tets[t];
+      const double v6 = Orient3d(mesh.points[tt[0]], mesh.points[tt[1]], mesh.points[tt[2]],
+                                 mesh.points[tt[3]]);
+      component_volume[c] += flip[t] ? -v6 : v6;
+      for (int f = 0; f < 4; ++f) {
+        const int32_t u = nb[t][f];
+        if (u == kNoTet) continue;
+        const int g = FaceIndexOf(nb, u, t);
+        const int8_t want =
+            flip[t] ^ int8_t(SameCyclicOrder(FaceOf(tt, f), FaceOf(mesh.tets[u], g)));
+        if (flip[u] < 0) {
+          flip[u] = want;
+          component[u] = c;
+          queue.push_back(u);
+        } else if (flip[u] != want) {
+          const std::array<int32_t, 3> face = FaceOf(tt, f);
+          auto name = [&](int32_t x) {
+            std::string w = where ? where(size_t(x)) : std::string();
+            return w.empty() ? absl::StrCat("tet ", x + 1) : absl::StrCat("tet ", x + 1, " (", w, ")");
+          };
+          return absl::InvalidArgumentError(absl::StrFormat(
+              "%s and %s across face (%d %d %d) cannot be oriented consistently with the tets "
+              "around them: the mesh's connectivity is not orientable, so no placement of its "
+              "vertices is free of overlaps",
+              name(t), name(u), face[0] + 1, face[1] + 1, face[2] + 1));
+        }
+      }
+    }
+  }
+  size_t n = 0;
+  for (int32_t t = 0; t < nt; ++t) {
+    const bool f = (flip[t] != 0) != (component_volume[component[t]] < 0);
+    if (!f) continue;
+    std::swap(mesh.tets[t][2], mesh.tets[t][3]);
+    std::swap(nb[t][2], nb[t][3]);
+    ++n;
+  }
+  if (flipped) *flipped = n;
+  return absl::OkStatus();
+}
+
+TangleReport CountInverted(const SegmentedMesh& mesh, size_t max_listed) {
+  TangleReport r;
+  const int64_t nt = static_cast<int64_t>(mesh.tets.size());
+  int64_t inverted = 0, degenerate = 0;
+#pragma omp parallel for schedule(static) reduction(+ : inverted, degenerate)
+  for (int64_t t = 0; t < nt; ++t) {
+    const Tet& tet = mesh.tets[t];
+    const int s = CertainOrientation(mesh.points[tet[0]], mesh.points[tet[1]],
+                                     mesh.points[tet[2]], mesh.points[tet[3]]);
+    inverted += s < 0;
+    degenerate += s == 0;
+  }
+  r.inverted = inverted;
+  r.degenerate = degenerate;
+  for (int64_t t = 0; t < nt && inverted > 0 && r.first_inverted.size() < max_listed; ++t) {
+    const Tet& tet = mesh.tets[t];
+    if (CertainOrientation(mesh.points[tet[0]], mesh.points[tet[1]], mesh.points[tet[2]],
+                           mesh.points[tet[3]]) < 0)
+      r.first_inverted.push_back(static_cast<int32_t>(t));
+  }
+  return r;
+}
+
+TangleReport FindTangle(const SegmentedMesh& mesh, const TetNeighbors& nb, size_t max_listed) {
+  TangleReport r = CountInverted(mesh, max_listed);
+  const int64_t nt = static_cast<int64_t>(mesh.tets.size());
+  int64_t folded = 0;
+  // Face (a, b, c) of t and its neighbour u: folded when both opposite vertices lie certainly on
+  // one side of it (CertainOrientation of both apexes against the same face order).
+#pragma omp parallel for schedule(static) reduction(+ : folded)
+  for (int64_t t = 0; t < nt; ++t) {
+    const Tet& tet = mesh.tets[t];
+    for (int f = 0; f < 4; ++f) {
+      const int32_t u = nb[t][f];
+      if (u == kNoTet || u < t) continue;  // each interior face once
+      const int g = FaceIndexOf(nb, u, static_cast<int32_t>(t));
+      if (g < 0) continue;
+      const auto face = FaceOf(tet, f);
+      const Vec3 &a = mesh.points[face[0]], &b = mesh.points[face[1]], &c = mesh.points[face[2]];
+      const int s1 = CertainOrientation(a, b, c, mesh.points[tet[f]]);
+      const int s2 = CertainOrientation(a, b, c, mesh.points[mesh.tets[u][g]]);
+      folded += s1 != 0 && s1 == s2;
+    }
+  }
+  r.folded_faces = folded;
+  return r;
+}
+
+std::string DescribeTangle(const SegmentedMesh& mesh, const TangleReport& tangle,
+                           const TetLocator& where) {
+  std::vector<std::string> parts;
+  for (int32_t t : tangle.first_inverted)
+    parts.push_back(absl::StrCat(At(where, size_t(t)), " label ", mesh.labels[t]));
+  std::string s = absl::StrFormat(
+      "the mesh is tangled: %d of %d tets are inverted in space (negative volume once every tet "
+      "is oriented like its neighbours: not a writer's orientation convention, which is "
+      "reordered without complaint)",
+      tangle.inverted, mesh.tets.size());
+  if (tangle.folded_faces > 0)
+    absl::StrAppendFormat(&s, ", %d interior faces are folded (both their tets on one side)",
+                          tangle.folded_faces);
+  if (tangle.degenerate > 0) absl::StrAppendFormat(&s, ", %d tets have zero volume", tangle.degenerate);
+  if (!parts.empty())
+    absl::StrAppend(&s, "; ", tangle.inverted > int64_t(parts.size()) ? "the first inverted: " : "inverted: ",
+                    absl::StrJoin(parts, ", "));
+  absl::StrAppend(&s, ". Repair it with --untangle=true (the engine option untangle), which "
+                      "moves vertices until no tet is inverted before improving");
+  return s;
 }
 
 }  // namespace tetflow

@@ -2,10 +2,13 @@
 
 #include <cstdio>
 
+#include "core/pipeline/options.h"
+
 namespace tetflow::cli {
 
 absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const ParsedArgs& args,
-                                             ReadReport* report, bool keep_neighbors) {
+                                             ReadReport* report, bool keep_neighbors,
+                                             bool allow_tangled) {
   ReadOptions ro;
   if (args.has("format")) {
     auto f = ParseFormatName(args.get("format"));
@@ -13,6 +16,13 @@ absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const Pars
     ro.format = *f;
   }
   ro.validate.allow_degenerate = args.has("allow-degenerate");
+  // --untangle (the engine option) lets a tangled mesh through, for the engine to repair.
+  ro.validate.allow_tangled = allow_tangled;
+  if (args.has("untangle")) {
+    ImproveOptions o;
+    const std::string v = args.get("untangle");
+    ro.validate.allow_tangled |= SetOption(o, "untangle", v.empty() ? "true" : v).ok() && o.untangle;
+  }
   ro.keep_neighbors = keep_neighbors && report != nullptr;
   ReadReport local;
   auto m = ReadMesh(path, ro, report ? report : &local);

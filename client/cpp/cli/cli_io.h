@@ -10,11 +10,14 @@
 
 namespace tetflow::cli {
 
-// Honours --format FORMAT (input format override) and --allow-degenerate. With
-// `keep_neighbors`, report->neighbors holds the tet neighbours validation built.
+// Honours --format FORMAT (input format override), --allow-degenerate and --untangle (a tangled
+// mesh is accepted, for the engine to untangle; refused otherwise). With `keep_neighbors`,
+// report->neighbors holds the tet neighbours validation built. `allow_tangled`: accept a
+// tangled mesh whatever the flags (stats reports the tangle).
 absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const ParsedArgs& args,
                                              ReadReport* report = nullptr,
-                                             bool keep_neighbors = false);
+                                             bool keep_neighbors = false,
+                                             bool allow_tangled = false);
 // Honours --out-format FORMAT, --binary, --compress.
 absl::Status WriteMeshForCli(const SegmentedMesh& mesh, const std::string& path,
                              const ParsedArgs& args);

@@ -25,6 +25,10 @@ absl::StatusOr<v1::Job> Client::SubmitFile(const std::string& path, const Submit
   if (f == MeshFormat::kTetgen || options.read_locally) {
     ReadOptions ro;
     ro.format = f;
+    // A tangled mesh is sent only when the job asks for untangling (the server checks again).
+    if (auto it = options.engine_options.find("untangle"); it != options.engine_options.end())
+      ro.validate.allow_tangled = it->second == "true" || it->second == "1" || it->second == "yes" ||
+                                  it->second == "on";
     auto mesh = ReadMesh(path, ro);
     if (!mesh.ok()) return mesh.status();
     return Submit(*mesh, o);
