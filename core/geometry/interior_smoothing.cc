@@ -268,6 +268,7 @@ int OptimizeVertex(GeomContext& ctx, int32_t v, const InteriorOptions& o, TetMea
 TetMeasure MeasureOf(const std::string& name) {
   if (name == "dihedral") return TetMeasure::kDihedral;
   if (name == "q+dihedral") return TetMeasure::kQDihedral;
+  if (name == "targets") return TetMeasure::kTargets;
   return TetMeasure::kQ;
 }
 

@@ -27,7 +27,7 @@ namespace {
 
 // The six scored angles s_e of the tet and, for vertex i >= 0, their gradients. Returns false for
 // a degenerate tet (a face of zero area).
-bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6]) {
+bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6], bool targets) {
   Vec3 N[4];  // N[k]: outward normal (2 x area) of the face opposite k, for a positive tet
   double N2[4];
   for (int k = 0; k < 4; ++k) {
@@ -44,11 +44,15 @@ bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6]) {
     // Edge (a, b) lies on the faces opposite c and d: theta = pi - angle(N_c, N_d).
     const double theta = std::atan2(N[c].cross(N[d]).norm(), -N[c].dot(N[d]));
     double slope;  // ds/dtheta
-    if (theta <= M_PI / 2) {
-      s[e] = std::sin(theta) / kRegularDihedralSine, slope = std::cos(theta);
+    double norm = kRegularDihedralSine;  // (divided by, as the default measure always was)
+    if (targets) {
+      norm = theta <= M_PI / 2 ? kTargetsSinMin : kTargetsSinMax;
+      s[e] = std::sin(theta) / norm, slope = std::cos(theta);
+    } else if (theta <= M_PI / 2) {
+      s[e] = std::sin(theta) / norm, slope = std::cos(theta);
     } else {
       const double phi = M_PI / 2 + (theta - M_PI / 2) * kObtuseWarp;
-      s[e] = std::sin(phi) / kRegularDihedralSine, slope = kObtuseWarp * std::cos(phi);
+      s[e] = std::sin(phi) / norm, slope = kObtuseWarp * std::cos(phi);
     }
     if (i < 0) continue;
     // Moving a wing vertex along the outward normal of its face (the face holding the edge and
@@ -67,18 +71,18 @@ bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6]) {
       const double sc = (*p[c] - *p[a]).dot(ev) / e2, sd = (*p[d] - *p[a]).dot(ev) / e2;
       gt = i == a ? Vec3(-(1 - sc) * gc - (1 - sd) * gd) : Vec3(-sc * gc - sd * gd);
     }
-    g[e] = slope / kRegularDihedralSine * gt;
+    g[e] = slope / norm * gt;
   }
   return true;
 }
 
 }  // namespace
 
-double DihedralMeasure(const Vec3* p[4], int i, Vec3* grad) {
+double DihedralMeasure(const Vec3* p[4], int i, Vec3* grad, bool targets) {
   if (grad) *grad = Vec3::Zero();
   double s[6];
   Vec3 g[6];
-  if (!DihedralScores(p, grad ? i : -1, s, g)) return 0;
+  if (!DihedralScores(p, grad ? i : -1, s, g, targets)) return 0;
   if (!(SignedVolume(*p[0], *p[1], *p[2], *p[3]) > 0)) return -1;
   int best = 0;
   for (int e = 1; e < 6; ++e)
@@ -92,11 +96,13 @@ int MeasureComponents(TetMeasure m, const Vec3* p[4], int i, double limit, Vec3*
   if (m != TetMeasure::kQ) {
     double s[6];
     Vec3 g[6];
-    if (!DihedralScores(p, i, s, g)) return 0;
+    if (!DihedralScores(p, i, s, g, m == TetMeasure::kTargets)) return 0;
     for (int e = 0; e < 6; ++e)
       if (s[e] <= limit) grads[n++] = g[e];
   }
-  if (m != TetMeasure::kDihedral && LiuJoeQ(*p[0], *p[1], *p[2], *p[3]) <= limit) grads[n++] = LiuJoeQGradient(p, i);
+  const double qs = m == TetMeasure::kTargets ? 1.0 / kTargetsQ : 1.0;
+  if (m != TetMeasure::kDihedral && qs * LiuJoeQ(*p[0], *p[1], *p[2], *p[3]) <= limit)
+    grads[n++] = qs * LiuJoeQGradient(p, i);
   return n;
 }
 
@@ -107,14 +113,16 @@ double MeasureTet(TetMeasure m, const Vec3* p[4], int i, Vec3* grad) {
     if (grad) *grad = LiuJoeQGradient(p, i);
     return q;
   }
+  const bool targets = m == TetMeasure::kTargets;
+  const double qs = targets ? 1.0 / kTargetsQ : 1.0;
   Vec3 gd;
-  const double s = DihedralMeasure(p, i, grad ? &gd : nullptr);
-  if (s < q) {
+  const double s = DihedralMeasure(p, i, grad ? &gd : nullptr, targets);
+  if (s < qs * q) {
     if (grad) *grad = gd;
     return s;
   }
-  if (grad) *grad = LiuJoeQGradient(p, i);
-  return q;
+  if (grad) *grad = qs * LiuJoeQGradient(p, i);
+  return qs * q;
 }
 
 }  // namespace tetflow

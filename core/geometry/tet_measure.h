@@ -11,6 +11,7 @@ enum class TetMeasure {
   kQ,          // Liu-Joe Q, eq. (1)
   kDihedral,   // S = min over the six dihedral angles of w(theta) sin(theta), see below
   kQDihedral,  // min(Q, S)
+  kTargets,    // aggressive mode's targets: min(Q / 0.3, angles scored against 25 and 140 deg)
 };
 
 // The dihedral measure of the targets: s(theta) = sin(theta) / sin(70.53 deg) for acute angles
@@ -21,9 +22,16 @@ enum class TetMeasure {
 inline constexpr double kRegularDihedralSine = 0.9428090415820634;  // sin(acos(1/3)) = 2 sqrt(2)/3
 inline constexpr double kObtuseWarp = 78.0 / 70.0;  // maps 160 deg to 168 = 180 - 12 deg
 
+// Aggressive mode's targets (topology::TargetsMeasure, the same values): each angle scored
+// sin(theta) / sin(25 deg) when acute and sin(theta) / sin(140 deg) when obtuse, Q as Q / 0.3; 1
+// where a tet just meets Q 0.3, 25 deg and 140 deg.
+inline constexpr double kTargetsQ = 0.3;
+inline constexpr double kTargetsSinMin = 0.42261826174069944;  // sin(25 deg)
+inline constexpr double kTargetsSinMax = 0.64278760968653925;  // sin(140 deg)
+
 // Dihedral measure of the tet (p0..p3) and, when `grad` is given, its gradient with respect to
-// vertex i (of the angle attaining the minimum).
-double DihedralMeasure(const Vec3* p[4], int i = -1, Vec3* grad = nullptr);
+// vertex i (of the angle attaining the minimum); with `targets`, the angles scored as above.
+double DihedralMeasure(const Vec3* p[4], int i = -1, Vec3* grad = nullptr, bool targets = false);
 
 // Gradient of the Liu-Joe Q (eq. (1)) of tet (p0..p3) with respect to vertex i.
 Vec3 LiuJoeQGradient(const Vec3* p[4], int i);

@@ -337,8 +337,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   const int64_t max_vertices = int64_t(double(mesh.points.size()) * options.max_vertex_growth);
   InteriorOptions aggressive_io = io;
   aggressive_io.objective = "worst";
-  aggressive_io.measure = "q+dihedral";
-  aggressive_io.target_quality = std::max(options.polish_target, 0.6);
+  aggressive_io.measure = "targets";  // what the refinement ranks by
+  aggressive_io.target_quality = options.aggressive_threshold;
   aggressive_io.iterations = 8;
   for (int r = 1; aggressive && ok && r <= options.aggressive_rounds && !ctx.cancelled(); ++r) {
     const int it = ++result.iterations;
@@ -394,8 +394,19 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     // The interfaces were faired by the rounds before; fairing again would only move the new
     // vertices off the best places the refinement found. The max-min step on the vertices of
     // the tets that still miss the targets (the polish's settings, aimed higher) follows.
-    if (options.interior_smoothing && options.interior_iterations > 0)
+    if (ok && options.interior_smoothing && options.interior_iterations > 0)
       ok = run_step("interior_smoothing", it, [&] { return InteriorSmoothing(ctx, aggressive_io); });
+    // Every label's volume back to the input's (surface vertices shifted along the volume
+    // gradient, within the interface bound): what the interface operations spent is returned,
+    // so the next round has the budget again and the result keeps each material's volume.
+    if (ok)
+      ok = run_step("volume_correction", it, [&] {
+        StepOutcome vo;
+        const std::vector<Vec3> before = mesh.points;
+        vo.counters["moves_refused"] = LabelVolumeCorrection(ctx, input_volume, 5);
+        vo.max_displacement = MaxDisplacement(before, mesh.points);
+        return vo;
+      });
   }
   // Polish: the worst tets left after the topology step, judged by what users judge (the smallest
   // and largest dihedral angles as well as Q): the max-min step with the q+dihedral measure, only
@@ -407,8 +418,11 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     InteriorOptions po = io;
     po.objective = "worst";
     po.measure = "q+dihedral";
-    // Aggressive mode aims higher (25 deg, 140 deg score 0.45 and 0.60 on this measure).
-    po.target_quality = aggressive ? std::max(options.polish_target, 0.6) : options.polish_target;
+    po.target_quality = options.polish_target;
+    if (aggressive) {  // the targets of aggressive mode, as the refinement ranks them
+      po.measure = "targets";
+      po.target_quality = options.aggressive_threshold;
+    }
     po.iterations = 8;
     run_step("polish", result.iterations, [&] { return InteriorSmoothing(ctx, po); });
   }
