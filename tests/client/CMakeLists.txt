@@ -36,3 +36,11 @@ if(TARGET tetflow_server_test_util)
   add_test(NAME server_edges_test COMMAND server_edges_test)
   set_tests_properties(server_edges_test PROPERTIES LABELS client TIMEOUT 300 SKIP_RETURN_CODE 77)
 endif()
+
+# server/mesh_convert alone and against the client library's converters.
+if(TARGET tetflow_server_lib)
+  add_executable(mesh_convert_test mesh_convert_test.cc)
+  target_link_libraries(mesh_convert_test PRIVATE tetflow_client tetflow_server_lib tetflow_test_support tetflow_gtest_main)
+  add_test(NAME mesh_convert_test COMMAND mesh_convert_test)
+  set_tests_properties(mesh_convert_test PROPERTIES LABELS client TIMEOUT 300 SKIP_RETURN_CODE 77)
+endif()
