@@ -30,6 +30,10 @@ ABSL_FLAG(std::string, tokens, "",
 ABSL_FLAG(int, job_threads, 0,
           "engine threads per job when the job does not set option 'threads' (0 = the engine's default, all cores)");
 ABSL_FLAG(bool, quiet, false, "no per-job transition lines on stderr");
+ABSL_FLAG(std::string, http, "",
+          "HOST:PORT of the HTTP side: the dashboard page (/), JSON (/api/...), job events as "
+          "Server-Sent Events, Prometheus /metrics; off when empty (port 0 picks one); the same "
+          "tokens as gRPC, TLS with --tls_cert/--tls_key");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("tetflow-server --data DIR [--listen HOST:PORT] [options]");
@@ -59,6 +63,7 @@ int main(int argc, char** argv) {
   c.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
   c.tls_key_file = absl::GetFlag(FLAGS_tls_key);
   c.tokens_file = absl::GetFlag(FLAGS_tokens);
+  c.http_listen = absl::GetFlag(FLAGS_http);
   const std::string oi = absl::GetFlag(FLAGS_on_interrupted);
   if (oi != "requeue" && oi != "fail") {
     std::fprintf(stderr, "tetflow-server: --on_interrupted must be requeue or fail, not '%s'\n", oi.c_str());
@@ -77,6 +82,7 @@ int main(int argc, char** argv) {
   }
   // The test harness and scripts read this line to learn the port.
   std::printf("listening on %s\n", (*server)->address().c_str());
+  if ((*server)->http_port() > 0) std::printf("http listening on %s\n", (*server)->http_address().c_str());
   std::fflush(stdout);
 
   int sig = 0;

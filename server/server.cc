@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/match.h"
+#include "server/http_server.h"
 #include "server/sqlite_job_store.h"
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
@@ -57,7 +58,10 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
   s->store_ = *std::move(store);
   if (auto n = s->store_->RemoveUnreferencedBlobs(); !n.ok()) return n.status();
   else if (*n > 0) std::fprintf(stderr, "tetflow-server: removed the stored inputs of %d unrecorded submits\n", *n);
-  s->jobs_ = std::make_unique<JobManager>(s->store_.get(), make_runner(s->store_.get()), config.jobs);
+  s->metrics_ = std::make_unique<Metrics>();
+  s->jobs_ = std::make_unique<JobManager>(
+      s->store_.get(), s->metrics_->CountEngineThreads(make_runner(s->store_.get()), config.job_threads), config.jobs);
+  s->jobs_->SetEventObserver([m = s->metrics_.get()](const v1::Job& j, const v1::JobEvent& e) { m->OnJobEvent(j, e); });
   if (absl::Status st = s->jobs_->Start(); !st.ok()) return st;
   ServiceLimits limits;
   limits.max_input_bytes = config.max_input_bytes;
@@ -68,12 +72,28 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
   grpc::ServerBuilder builder;
   builder.AddListeningPort(config.listen, creds, &s->port_);
   builder.RegisterService(s->service_.get());
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
+  interceptors.push_back(s->metrics_->GrpcInterceptorFactory());
+  builder.experimental().SetInterceptorCreators(std::move(interceptors));
   // Submit messages are chunked, so the default 4 MiB limit is enough; allow a little slack.
   builder.SetMaxReceiveMessageSize(16 << 20);
   s->server_ = builder.BuildAndStart();
   if (!s->server_ || s->port_ == 0) {
     s->jobs_->Shutdown(absl::ZeroDuration());
     return absl::UnavailableError(absl::StrCat("cannot listen on ", config.listen));
+  }
+  if (!config.http_listen.empty()) {
+    HttpOptions ho;
+    ho.listen = config.http_listen;
+    ho.tls_cert_file = config.tls_cert_file;
+    ho.tls_key_file = config.tls_key_file;
+    auto http = HttpFrontend::Start(ho, s->jobs_.get(), &s->auth_, s->metrics_.get(), s->service_->Info());
+    if (!http.ok()) {
+      s->server_->Shutdown();
+      s->jobs_->Shutdown(absl::ZeroDuration());
+      return http.status();
+    }
+    s->http_ = *std::move(http);
   }
   auto* health = s->server_->GetHealthCheckService();
   health->SetServingStatus("", true);
@@ -83,6 +103,15 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
                config.jobs.max_queued, s->auth_.enabled() ? ", token auth" : "",
                config.tls_cert_file.empty() ? "" : ", TLS");
   return s;
+}
+
+int TetflowServer::http_port() const { return http_ ? http_->port() : 0; }
+
+std::string TetflowServer::http_address() const {
+  if (!http_) return "";
+  std::string host = config_.http_listen.substr(0, config_.http_listen.rfind(':'));
+  if (host.empty() || host == "0.0.0.0" || host == "[::]") host = "127.0.0.1";
+  return absl::StrCat(host, ":", http_->port());
 }
 
 std::string TetflowServer::address() const {
@@ -102,6 +131,7 @@ void TetflowServer::Shutdown(absl::Duration grace) {
                jobs_->running(), jobs_->queued(), absl::FormatDuration(grace).c_str());
   jobs_->Shutdown(grace);
   service_->Close();
+  if (http_) http_->Stop();
   server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   server_->Wait();
   std::fprintf(stderr, "tetflow-server: stopped\n");

@@ -9,10 +9,13 @@
 #include "server/auth.h"
 #include "server/job_manager.h"
 #include "server/job_store.h"
+#include "server/metrics.h"
 #include "server/tetflow_service.h"
 #include <grpcpp/server.h>
 
 namespace tetflow::server {
+
+class HttpFrontend;
 
 struct ServerConfig {
   std::string listen = "127.0.0.1:50051";  // HOST:PORT; port 0 picks a free one
@@ -23,6 +26,9 @@ struct ServerConfig {
   std::string tokens_file;                  // empty = no authentication
   int job_threads = 0;  // engine threads for a job that does not set option "threads" (0 = engine default)
   TokenAuth auth;                           // used when tokens_file is empty (tests)
+  // HOST:PORT of the HTTP side (dashboard page, /api JSON and event streams, /metrics);
+  // empty = off. Port 0 picks one. Same tokens as gRPC; TLS with the same certificate.
+  std::string http_listen;
 };
 
 class TetflowServer {
@@ -37,6 +43,10 @@ class TetflowServer {
   int port() const { return port_; }
   // "127.0.0.1:PORT" style address to dial.
   std::string address() const;
+  // The HTTP side's port (0 when off) and "HOST:PORT" to dial.
+  int http_port() const;
+  std::string http_address() const;
+  Metrics& metrics() { return *metrics_; }
   JobManager& jobs() { return *jobs_; }
   JobStore& store() { return *store_; }
 
@@ -48,10 +58,12 @@ class TetflowServer {
   TetflowServer() = default;
   ServerConfig config_;
   std::unique_ptr<JobStore> store_;
+  std::unique_ptr<Metrics> metrics_;  // outlives the job manager, which reports to it
   std::unique_ptr<JobManager> jobs_;
   TokenAuth auth_;
   std::unique_ptr<TetflowService> service_;
   std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<HttpFrontend> http_;
   int port_ = 0;
   bool shut_down_ = false;
 };

@@ -265,14 +265,20 @@ grpc::Status TetflowService::GetServerInfo(grpc::ServerContext* ctx, const v1::G
                                            v1::ServerInfo* resp) {
   auto owner = auth_->Authenticate(*ctx);
   if (!owner.ok()) return ToGrpc(owner.status());
-  resp->set_version(limits_.version);
-  for (const std::string& f : SupportedFormats()) resp->add_formats(f);
-  resp->set_max_input_bytes(limits_.max_input_bytes);
-  resp->set_max_queued_jobs(jobs_->options().max_queued);
-  resp->set_max_running_jobs(jobs_->options().max_running);
-  resp->set_job_time_limit_seconds(jobs_->options().time_limit_seconds);
-  resp->set_auth_required(auth_->enabled());
+  *resp = Info();
   return grpc::Status::OK;
+}
+
+v1::ServerInfo TetflowService::Info() const {
+  v1::ServerInfo info;
+  info.set_version(limits_.version);
+  for (const std::string& f : SupportedFormats()) info.add_formats(f);
+  info.set_max_input_bytes(limits_.max_input_bytes);
+  info.set_max_queued_jobs(jobs_->options().max_queued);
+  info.set_max_running_jobs(jobs_->options().max_running);
+  info.set_job_time_limit_seconds(jobs_->options().time_limit_seconds);
+  info.set_auth_required(auth_->enabled());
+  return info;
 }
 
 }  // namespace tetflow::server

@@ -24,6 +24,8 @@ class TetflowService final : public v1::Tetflow::Service {
 
   // After this, watchers end with UNAVAILABLE (the server is going away).
   void Close() { closing_ = true; }
+  // What GetServerInfo answers (also the HTTP side's /api/info).
+  v1::ServerInfo Info() const;
 
   grpc::Status SubmitJob(grpc::ServerContext* ctx, grpc::ServerReader<v1::SubmitJobRequest>* reader,
                          v1::Job* response) override;

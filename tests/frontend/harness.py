@@ -4,10 +4,11 @@ example meshes. Every wait has a deadline that fails with a message."""
 import json
 import os
 import pathlib
-import select
+import queue
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 import urllib.request
 
@@ -41,20 +42,24 @@ class Server:
         self.log = open(self.dir / "server.log", "wb")
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self.log)
         self.address = self.http = None
+        lines = queue.Queue()  # stdout read by a thread: a blocking readline with a deadline
+        threading.Thread(target=lambda: [lines.put(l.decode()) for l in self.proc.stdout], daemon=True).start()
         deadline = time.time() + 60
         while time.time() < deadline and (self.address is None or (http and self.http is None)):
-            r, _, _ = select.select([self.proc.stdout], [], [], 0.5)
-            if r:
-                line = self.proc.stdout.readline().decode()
-                if line.startswith("listening on "):
-                    self.address = line.split("listening on ", 1)[1].strip()
-                elif line.startswith("http listening on "):
-                    self.http = line.split("http listening on ", 1)[1].strip()
-            if self.proc.poll() is not None:
-                break
+            try:
+                line = lines.get(timeout=0.5)
+            except queue.Empty:
+                if self.proc.poll() is not None:
+                    break
+                continue
+            if line.startswith("listening on "):
+                self.address = line.split("listening on ", 1)[1].strip()
+            elif line.startswith("http listening on "):
+                self.http = line.split("http listening on ", 1)[1].strip()
         if self.address is None or (http and self.http is None):
+            log = self.log_text()
             self.stop()
-            raise AssertionError("tetflow-server did not start within 60 s; log:\n" + self.log_text())
+            raise AssertionError("tetflow-server did not start within 60 s; log:\n" + log)
 
     def log_text(self):
         return (self.dir / "server.log").read_text(errors="replace")

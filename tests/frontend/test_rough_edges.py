@@ -27,7 +27,7 @@ def test_server_help_lists_its_flags():
     r = subprocess.run([str(SERVER), "--help"], capture_output=True, text=True, timeout=30)
     out = r.stdout + r.stderr
     assert "No flags matched" not in out
-    for flag in ("--listen", "--data", "--tokens", "--tls_cert", "--max_running"):
+    for flag in ("--listen", "--data", "--tokens", "--tls_cert", "--max_running", "--http"):
         assert flag in out, "%s missing from tetflow-server --help:\n%s" % (flag, out)
 
 
