@@ -24,12 +24,14 @@ std::vector<PlannedStep> PlannedSchedule(const ImproveOptions& o, bool surface_o
     if (topology) s.push_back({"topology", it});
   }
   int last = o.outer_iterations;
-  // Aggressive mode: rounds of refinement, each followed by the max-min step.
+  // Aggressive mode: rounds of refinement, each followed by the max-min step and the volume
+  // correction.
   if (o.mode == "aggressive" && !surface_only && o.topology)
     for (int r = 1; r <= o.aggressive_rounds; ++r) {
       ++last;
       s.push_back({"refinement", last});
       if (o.interior_smoothing && o.interior_iterations > 0) s.push_back({"interior_smoothing", last});
+      s.push_back({"volume_correction", last});
     }
   if (!surface_only && o.polish && o.topology && o.interior_smoothing) s.push_back({"polish", std::max(1, last)});
   s.push_back({"final", std::max(1, last)});
