@@ -1,6 +1,7 @@
 // Improve(): the paper's order (§3: curves, patches, interior, topology) for a number of outer
 // iterations, reporting after every step.
 #include "core/pipeline/pipeline.h"
+#include "core/pipeline/untangle_step.h"
 
 #include "core/mesh/file_triangles.h"
 
@@ -108,6 +109,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   if (!surface_only && mesh.labels.size() != mesh.tets.size())
     return absl::InvalidArgumentError(absl::StrCat("Improve: ", mesh.labels.size(), " labels for ",
                                                    mesh.tets.size(), " tets"));
+  // Tangled input: refused, or untangled first with options.untangle (core/pipeline/untangle_step.h).
+  if (absl::Status s = UntangleStep(mesh, options, on_step, cancelled); !s.ok()) return s;
 
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
   // Surface-only meshes: no move may lower a vertex's worst triangle (floor 1); the triangles are
