@@ -61,7 +61,7 @@ def test_page_follows_a_running_job_to_its_final_statistics(browser, tmp_path):
         token.send_keys(TOKEN)
         browser.find_element(By.CSS_SELECTOR, "#login button").click()
         wait_for("the jobs table", lambda: browser.find_element(By.ID, "app").is_displayed(), 30)
-        job = server.submit(mesh, "--outer-iterations", "4", "--threads", "1", "--stop-when-stalled=false",
+        job = server.submit(mesh, "--outer-iterations", "6", "--threads", "1", "--stop-when-stalled=false",
                             "--name", "browser-job")
         row = wait_for("the job in the table", lambda: browser.find_elements(By.CSS_SELECTOR, 'tr[data-job="%s"]' % job), 30)
         row[0].click()
