@@ -100,6 +100,23 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
   vctx.interface_operations = options.interface_operations;
 
   int64_t in_use = int64_t(n0);
+  // As in the flips' sweep: a tet evaluated in vain is not evaluated again until an operation
+  // touches one of its vertices (`vertex_stamp`: the number of the last operation whose cavity
+  // had the vertex; `tried_at[t]`: the operation count when t was last evaluated in vain).
+  int64_t ops = 0;
+  std::vector<int64_t> vertex_stamp(n0, 0);
+  std::vector<int64_t> tried_at(m.num_slots(), -1);
+  std::vector<int32_t> slots(topology::kMaxCavity);
+  auto touched = [&](const int32_t* old_tets, int n_old) {
+    ++ops;
+    for (int i = 0; i < n_old; ++i)
+      for (int32_t v : m.tet(old_tets[i])) vertex_stamp[v] = ops;
+  };
+  auto fresh = [&](int n_new) {
+    if (size_t(m.num_slots()) > tried_at.size()) tried_at.resize(m.num_slots(), -1);
+    if (m.points().size() > vertex_stamp.size()) vertex_stamp.resize(m.points().size(), ops);
+    for (int i = 0; i < n_new; ++i) tried_at[slots[i]] = -1;
+  };
   std::vector<int32_t> order;
   Candidate flip;
   VertexCandidate vc, best_vc;
@@ -121,6 +138,14 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
         status = absl::CancelledError(absl::StrFormat("refinement: cancelled in pass %d", pass));
         break;
       }
+      if (tried_at[t] >= 0) {
+        const Tet& v = m.tet(t);
+        if (vertex_stamp[v[0]] <= tried_at[t] && vertex_stamp[v[1]] <= tried_at[t] &&
+            vertex_stamp[v[2]] <= tried_at[t] && vertex_stamp[v[3]] <= tried_at[t]) {
+          ++counters["skipped"];
+          continue;
+        }
+      }
       const double q0 = m.quality(t);
       // Vertices are a budget: spent only on tets that miss the targets.
       vctx.allow_insertion = options.insertion && in_use < options.max_vertices &&
@@ -136,22 +161,36 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
         }
       };
       const Tet tv = m.tet(t);
-      for (const auto& e : kTetEdges) {
-        if (topology::WalkEdgeRing(m, t, e[0], e[1], &ring))
+      // Long edges are split, short ones contracted (the other way round rarely helps).
+      double len[6], mean = 0;
+      for (int k = 0; k < 6; ++k) {
+        len[k] = (m.points()[tv[kTetEdges[k][0]]] - m.points()[tv[kTetEdges[k][1]]]).norm();
+        mean += len[k] / 6;
+      }
+      for (int k = 0; k < 6; ++k) {
+        const auto& e = kTetEdges[k];
+        if (len[k] >= mean && topology::WalkEdgeRing(m, t, e[0], e[1], &ring))
           consider(refinement::EvalEdgeSplit(vctx, m, ring, &vc));
-        consider(refinement::EvalContraction(vctx, m, t, tv[e[0]], tv[e[1]], &vc));
-        consider(refinement::EvalContraction(vctx, m, t, tv[e[1]], tv[e[0]], &vc));
+        if (len[k] <= mean) {
+          consider(refinement::EvalContraction(vctx, m, t, tv[e[0]], tv[e[1]], &vc));
+          consider(refinement::EvalContraction(vctx, m, t, tv[e[1]], tv[e[0]], &vc));
+        }
       }
       for (int f = 0; f < 4; ++f) consider(refinement::EvalFaceSplit(vctx, m, t, f, &vc));
       if (options.cavity_insertion) {
         consider(refinement::EvalCavityInsertion(vctx, m, t, -1, &vc));
         for (int f = 0; f < 4; ++f) consider(refinement::EvalCavityInsertion(vctx, m, t, f, &vc));
       }
-      if (!(best > q0 + kMargin)) continue;
+      if (!(best > q0 + kMargin)) {
+        tried_at[t] = ops;
+        continue;
+      }
       if (!vertex_op) {
+        touched(flip.old_tets.data(), flip.n_old);
         absl::Status s = m.Replace(flip.old_tets.data(), flip.n_old, flip.new_tets.data(),
-                                   flip.new_labels.data(), flip.n_new, nullptr,
+                                   flip.new_labels.data(), flip.n_new, slots.data(),
                                    flip.uncovered_become_exterior);
+        fresh(flip.n_new);
         if (!s.ok()) {
           status = absl::InternalError(absl::StrCat("refinement: ", topology::OpName(flip.op), ": ", s.message()));
           break;
@@ -169,8 +208,10 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
           break;
         }
       }
+      touched(c.old_tets.data(), int(c.old_tets.size()));
       absl::Status s = m.Replace(c.old_tets.data(), int(c.old_tets.size()), c.new_tets.data(),
-                                 c.new_labels.data(), int(c.new_tets.size()));
+                                 c.new_labels.data(), int(c.new_tets.size()), slots.data());
+      fresh(int(c.new_tets.size()));
       if (!s.ok()) {
         if (c.op != VertexOp::kContraction) m.RemoveLastVertex();
         status = absl::InternalError(
