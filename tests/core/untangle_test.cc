@@ -18,6 +18,7 @@
 #include "core/mesh/orientation.h"
 #include "core/mesh/validate.h"
 #include "core/pipeline/pipeline.h"
+#include "core/geometry/untangle.h"
 #include "core/pipeline/untangle_step.h"
 #include "core/quality/stats.h"
 #include "core/quality/tet_quality.h"
@@ -120,6 +121,23 @@ TEST(Tangle, ImproveRefusesTangledInputUnlessAsked) {
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(r.status().message().find("--untangle=true"), std::string::npos) << r.status().message();
   EXPECT_EQ(m.points, kept.points);
+}
+
+TEST(Tangle, WhatCannotBeUntangledIsNamedAndLeftUnchanged) {
+  SegmentedMesh m = TwoLabelGrid();
+  Push(m, 3, VertexClass::kInterior, 13);
+  ASSERT_TRUE(ValidateAndOrient(m, {.allow_tangled = true}, nullptr, nullptr).ok());
+  const SegmentedMesh before = m;
+  auto nb = BuildTetNeighbors(m);
+  ASSERT_TRUE(nb.ok());
+  UntangleOptions uo;
+  uo.max_sweeps = 0;  // no sweep allowed: the tangle stays
+  auto r = Untangle(m, *nb, uo);
+  ASSERT_TRUE(r.ok());
+  EXPECT_FALSE(r->untangled);
+  EXPECT_EQ(r->left_count, CountInverted(before).inverted);
+  ASSERT_FALSE(r->left.empty());
+  for (int32_t t : r->left) EXPECT_LT(TetVolume(before, t), 0);
 }
 
 struct Case {
