@@ -308,7 +308,9 @@ void HttpFrontend::Routes() {
               if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) c = '_';
             name += "-improved";
           }
-          absl::StrAppend(&name, ".", file->format, gzip ? ".gz" : "");
+          // The file's extension: Gmsh 2.2 and 4.1 are both .msh.
+          const std::string ext = file->format.rfind("msh", 0) == 0 ? "msh" : file->format;
+          absl::StrAppend(&name, ".", ext, gzip ? ".gz" : "");
           res.set_header("Content-Disposition", absl::StrCat("attachment; filename=\"", name, "\""));
           res.set_content(std::move(file->bytes), "application/octet-stream");
         }));

@@ -202,7 +202,12 @@ function renderDetailHeader(j) {
   $("#detail-state").textContent = j.state;
   $("#detail-state").className = "state-" + j.state;
   $("#detail-step").textContent = j.state === "RUNNING" ? `${j.current_step} (round ${j.current_iteration})` : (j.error && j.error.message) || "";
+  $("#detail-download").hidden = j.state !== "SUCCEEDED";
 }
+$("#detail-fetch").addEventListener("click", () => {
+  const j = page.jobs.get(page.selected);
+  if (j) download(j, $("#detail-format").value);
+});
 
 // Reads the job's event stream to its end, reconnecting (Last-Event-ID) when it drops.
 async function follow(id) {

@@ -34,7 +34,12 @@ def wait_for(what, fn, seconds, interval=0.1):
 
 
 @pytest.fixture(scope="module")
-def browser(tmp_path_factory):
+def downloads(tmp_path_factory):
+    return tmp_path_factory.mktemp("downloads")
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory, downloads):
     from selenium.webdriver.chrome.options import Options
     from selenium.webdriver.chrome.service import Service
     o = Options()
@@ -42,14 +47,17 @@ def browser(tmp_path_factory):
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
               "--window-size=1400,1000", "--user-data-dir=%s" % tmp_path_factory.mktemp("chromium")):
         o.add_argument(a)
+    o.add_experimental_option("prefs", {"download.default_directory": str(downloads),
+                                        "download.prompt_for_download": False})
     d = webdriver.Chrome(service=Service(DRIVER), options=o)
+    d.execute_cdp_cmd("Browser.setDownloadBehavior", {"behavior": "allow", "downloadPath": str(downloads)})
     d.set_page_load_timeout(60)
     d.set_script_timeout(30)
     yield d
     d.quit()
 
 
-def test_page_follows_a_running_job_to_its_final_statistics(browser, tmp_path):
+def test_page_follows_a_running_job_to_its_final_statistics(browser, downloads, tmp_path):
     from selenium.webdriver.common.by import By
     server = Server(http=True)
     try:
@@ -106,6 +114,16 @@ def test_page_follows_a_running_job_to_its_final_statistics(browser, tmp_path):
         assert series == [s["stats"]["Q_min"] for s in steps]
         # The table shows the result's figures and a download button.
         wait_for("the download button", lambda: browser.find_elements(By.CSS_SELECTOR, 'button.download[data-job="%s"]' % job), 10)
+        # The result, fetched from the page as a file, is the one gRPC serves.
+        from selenium.webdriver.support.ui import Select
+        Select(browser.find_element(By.ID, "detail-format")).select_by_value("msh")
+        browser.find_element(By.ID, "detail-fetch").click()
+        got = wait_for("the downloaded result", lambda: [p for p in downloads.glob("*.msh")], 30)[0]
+        r = server.cli("get", job, tmp_path / "grpc.msh")
+        assert r.returncode == 0, r.stdout
+        wait_for("the download to complete", lambda: got.exists() and got.stat().st_size == (tmp_path / "grpc.msh").stat().st_size, 30)
+        assert got.name == "browser-job-improved.msh"
+        assert got.read_bytes() == (tmp_path / "grpc.msh").read_bytes()
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         shot = ARTIFACTS / "dashboard.png"
         browser.save_screenshot(str(shot))
