@@ -18,6 +18,52 @@ std::string At(const TetLocator& where, size_t t) {
   return w.empty() ? absl::StrCat("tet ", t + 1) : absl::StrCat("tet ", t + 1, " (", w, ")");
 }
 
+// Positive, consistently oriented tets can still overlap: the tets around an interior vertex
+// (one on no exterior face) then cover its neighbourhood more than once, e.g. a star wound
+// twice. Their solid angles at it (Van Oosterom & Strackee: tan(omega / 2) = |det(u, v, w)| /
+// (|u||v||w| + (u.v)|w| + (u.w)|v| + (v.w)|u|)) sum to 4 pi times that covering degree, exactly
+// but for rounding: more than a quarter off is refused.
+absl::Status CheckCovering(const SegmentedMesh& mesh, const TetNeighbors& nb) {
+  const int64_t nv = static_cast<int64_t>(mesh.points.size());
+  const int64_t nt = static_cast<int64_t>(mesh.tets.size());
+  std::vector<char> on_boundary(nv, 0), used(nv, 0);
+  for (int64_t t = 0; t < nt; ++t)
+    for (int f = 0; f < 4; ++f) {
+      used[mesh.tets[t][f]] = 1;
+      if (nb[t][f] == kNoTet)
+        for (int k : kTetFaces[f]) on_boundary[mesh.tets[t][k]] = 1;
+    }
+  std::vector<double> angle(nv, 0.0);
+#pragma omp parallel for schedule(static)
+  for (int64_t t = 0; t < nt; ++t) {
+    const Tet& q = mesh.tets[t];
+    for (int i = 0; i < 4; ++i) {
+      if (on_boundary[q[i]]) continue;
+      const Vec3& a = mesh.points[q[i]];
+      const Vec3 u = mesh.points[q[(i + 1) % 4]] - a, v = mesh.points[q[(i + 2) % 4]] - a,
+                 w = mesh.points[q[(i + 3) % 4]] - a;
+      const double lu = u.norm(), lv = v.norm(), lw = w.norm();
+      const double num = std::abs(u.dot(v.cross(w)));
+      const double den = lu * lv * lw + u.dot(v) * lw + u.dot(w) * lv + v.dot(w) * lu;
+      const double omega = 2.0 * std::atan2(num, den);
+#pragma omp atomic
+      angle[q[i]] += omega;
+    }
+  }
+  for (int64_t v = 0; v < nv; ++v) {
+    if (!used[v] || on_boundary[v]) continue;
+    const double cover = angle[v] / (4.0 * M_PI);
+    if (std::abs(cover - 1.0) > 0.25)
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "vertex %d: the tets around it cover its neighbourhood %.2f times (their solid angles "
+          "sum to %.2f pi, 4 pi for a mesh that does not overlap itself): the mesh is tangled "
+          "without any inverted tet (a star wound around more than once), which moving vertices "
+          "one at a time does not repair",
+          v + 1, cover, angle[v] / M_PI));
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& options,
@@ -104,6 +150,8 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
   }
   if (tangle.inverted > 0 && !options.allow_tangled)
     return absl::InvalidArgumentError(DescribeTangle(mesh, tangle, where));
+  if (tangle.inverted == 0 && tangle.degenerate == 0)
+    if (absl::Status s = CheckCovering(mesh, *nb); !s.ok()) return s;
   r.degenerate = static_cast<size_t>(tangle.degenerate);
   r.inverted = static_cast<size_t>(tangle.inverted);
   r.folded_faces = static_cast<size_t>(tangle.folded_faces);
@@ -217,6 +265,9 @@ TangleReport CountInverted(const SegmentedMesh& mesh, size_t max_listed) {
 
 TangleReport FindTangle(const SegmentedMesh& mesh, const TetNeighbors& nb, size_t max_listed) {
   TangleReport r = CountInverted(mesh, max_listed);
+  // Consistently oriented, two tets across a face lie on one side of it exactly when one of them
+  // is negative: with every tet certainly positive nothing is folded.
+  if (r.inverted == 0 && r.degenerate == 0) return r;
   const int64_t nt = static_cast<int64_t>(mesh.tets.size());
   int64_t folded = 0;
   // Face (a, b, c) of t and its neighbour u: folded when both opposite vertices lie certainly on

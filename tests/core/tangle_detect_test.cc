@@ -155,6 +155,35 @@ TEST(Tangle, EveryReaderRefusesItWithFileAndLine) {
   EXPECT_GT(CountInverted(*ok).inverted, 0);
 }
 
+// A star wound twice around its centre: the bipyramid link over an equator that goes around two
+// times (radius 1 the first time, 2 the second), every tet positive and the orientation
+// consistent, but the neighbourhood of the centre is covered twice.
+TEST(Tangle, StarWoundTwiceIsRefusedThoughNoTetIsInverted) {
+  SegmentedMesh m;
+  m.points = {Vec3(0, 0, 0), Vec3(0, 0, 1), Vec3(0, 0, -1)};  // centre, N, S
+  const int k = 8;
+  for (int i = 0; i < k; ++i) {
+    const double a = 2.0 * (2 * M_PI * i / k), r = i < k / 2 ? 1.0 : 2.0;
+    m.points.push_back(Vec3(r * std::cos(a), r * std::sin(a), 0));
+  }
+  for (int i = 0; i < k; ++i) {
+    const int32_t e0 = 3 + i, e1 = 3 + (i + 1) % k;
+    m.tets.push_back({0, 1, e0, e1});
+    m.tets.push_back({0, 2, e1, e0});
+  }
+  m.labels.assign(m.tets.size(), 1);
+  ValidateReport r;
+  SegmentedMesh copy = m;
+  auto s = ValidateAndOrient(copy, {.allow_tangled = true}, nullptr, &r);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("vertex 1: the tets around it cover its neighbourhood 2.00 times"),
+            std::string::npos)
+      << s.message();
+  for (const Tet& q : m.tets)
+    EXPECT_GT(Orient3d(m.points[q[0]], m.points[q[1]], m.points[q[2]], m.points[q[3]]), 0);
+}
+
 TEST(Tangle, NonConformingIsRefusedUpFront) {
   SegmentedMesh m;
   m.points = {Vec3(0, 0, 0), Vec3(1, 0, 0), Vec3(0, 1, 0), Vec3(0, 0, 1), Vec3(0, 0, -1),
