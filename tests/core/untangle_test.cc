@@ -204,10 +204,26 @@ void ExpectUntangles(const SegmentedMesh& original, const Case& c, uint64_t seed
   const auto v0 = Volumes(original), v1 = Volumes(m);
   for (auto [l, v] : v0) EXPECT_NEAR(v1.at(l) / v, 1.0, volume_tolerance) << "label " << l;
   if (!compare_improve) return;
-  SegmentedMesh a = original, b = m;
   ImproveOptions io;
   io.threads = 1;
-  auto ra = Improve(a, io), rb = Improve(b, io);
+  // The original's improvement, once per mesh (the cases of one test share it).
+  static std::map<std::vector<Vec3>, absl::StatusOr<ImproveResult>,
+                  bool (*)(const std::vector<Vec3>&, const std::vector<Vec3>&)>
+      improved([](const std::vector<Vec3>& x, const std::vector<Vec3>& y) {
+        return std::lexicographical_compare(x.begin(), x.end(), y.begin(), y.end(),
+                                            [](const Vec3& p, const Vec3& q) {
+                                              return std::lexicographical_compare(
+                                                  p.data(), p.data() + 3, q.data(), q.data() + 3);
+                                            });
+      });
+  auto it = improved.find(original.points);
+  if (it == improved.end()) {
+    SegmentedMesh a = original;
+    it = improved.emplace(original.points, Improve(a, io)).first;
+  }
+  const absl::StatusOr<ImproveResult>& ra = it->second;
+  SegmentedMesh b = m;
+  auto rb = Improve(b, io);
   ASSERT_TRUE(ra.ok()) << ra.status().message();
   ASSERT_TRUE(rb.ok()) << rb.status().message();
   EXPECT_EQ(rb->final.inverted, 0);
