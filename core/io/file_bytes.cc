@@ -28,7 +28,7 @@ void FileBytes::Release() {
   std::string().swap(owned_);
 }
 
-absl::Status FileBytes::Read(const std::string& path) {
+absl::Status FileBytes::Read(const std::string& path, DecodeBudget* budget) {
   Release();
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return FileError(path, "cannot open", errno);
@@ -53,8 +53,19 @@ absl::Status FileBytes::Read(const std::string& path) {
     gzbuffer(gz, 1 << 18);
     std::string& out = owned_;
     size_t used = 0;
+    // The buffer grows by doubling but never past the budget (plus one byte, to see that the
+    // data goes on past it).
+    const uint64_t cap = budget ? static_cast<uint64_t>(budget->left()) : UINT64_MAX;
     for (;;) {
-      if (out.size() - used < (1u << 20)) out.resize(std::max<size_t>(out.size() * 2, 1u << 22));
+      if (out.size() - used < (1u << 20)) {
+        if (used > cap) {
+          gzclose(gz);
+          Release();
+          return budget->Exceeded(path, "the gzip content");
+        }
+        const uint64_t grow = std::max<size_t>(out.size() * 2, 1u << 22);
+        out.resize(static_cast<size_t>(std::min<uint64_t>(grow, cap == UINT64_MAX ? grow : cap + 1)));
+      }
       const size_t want = std::min<size_t>(out.size() - used, 1u << 30);
       const int n = gzread(gz, out.data() + used, static_cast<unsigned>(want));
       if (n < 0) {
@@ -66,6 +77,11 @@ absl::Status FileBytes::Read(const std::string& path) {
       }
       if (n == 0) break;
       used += static_cast<size_t>(n);
+      if (used > cap) {
+        gzclose(gz);
+        Release();
+        return budget->Exceeded(path, "the gzip content");
+      }
     }
     int errnum = 0;
     const std::string msg = gzerror(gz, &errnum);
@@ -74,6 +90,7 @@ absl::Status FileBytes::Read(const std::string& path) {
       return absl::InvalidArgumentError(absl::StrCat(
           path, ":byte ", used, " (uncompressed): gzip data is corrupt or truncated: ", msg));
     out.resize(used);
+    if (budget) return budget->Take(used, path, "the gzip content");
     return absl::OkStatus();
   }
   if (S_ISREG(st.st_mode) && st.st_size > 0) {

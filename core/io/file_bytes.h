@@ -8,6 +8,7 @@
 
 #include "absl/status/status.h"
 #include "absl/strings/string_view.h"
+#include "core/io/decode_budget.h"
 
 namespace tetflow::io {
 
@@ -28,8 +29,10 @@ class FileBytes {
 
   // Reads `path`: gzip content (by its magic bytes) is inflated with zlib; other regular files
   // are mapped (a file shrunk by another process while it is being parsed is the one case this
-  // cannot defend against); anything else is read. Errors name the path.
-  absl::Status Read(const std::string& path);
+  // cannot defend against); anything else is read. Errors name the path. The inflated bytes of
+  // gzip content are taken from `budget` (when given) as they are produced: RESOURCE_EXHAUSTED
+  // before the buffer grows past it.
+  absl::Status Read(const std::string& path, DecodeBudget* budget = nullptr);
 
  private:
   std::string owned_;

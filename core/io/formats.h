@@ -10,6 +10,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/string_view.h"
+#include "core/io/decode_budget.h"
 #include "core/io/mesh_io.h"
 #include "core/mesh/segmented_mesh.h"
 
@@ -33,7 +34,9 @@ std::string WhereText(const ParsedMesh& p, uint64_t where);
 absl::Status ParseMedit(absl::string_view data, const std::string& path, ParsedMesh* out);
 absl::Status ParseMeditBinary(absl::string_view data, const std::string& path, ParsedMesh* out);
 absl::Status ParseGmsh(absl::string_view data, const std::string& path, ParsedMesh* out);
-absl::Status ParseVtu(absl::string_view data, const std::string& path, ParsedMesh* out);
+// `budget` (may be null: no limit) bounds what its base64 and zlib blocks decode to.
+absl::Status ParseVtu(absl::string_view data, const std::string& path, ParsedMesh* out,
+                      DecodeBudget* budget = nullptr);
 absl::Status ParseVtk(absl::string_view data, const std::string& path, ParsedMesh* out);
 // `face` may be empty (no .face file).
 // Picks the cell-data label array by name (VTU and legacy VTK): the accepted names in order of

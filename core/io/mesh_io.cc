@@ -31,8 +31,9 @@ bool HasGzipMagic(absl::string_view b) {
          static_cast<unsigned char>(b[1]) == 0x8b;
 }
 
-// Inflates gzip bytes held in memory.
-absl::Status Gunzip(absl::string_view in, const std::string& name, std::string* out) {
+// Inflates gzip bytes held in memory; the output never grows past the budget.
+absl::Status Gunzip(absl::string_view in, const std::string& name, io::DecodeBudget* budget,
+                    std::string* out) {
   z_stream zs{};
   if (inflateInit2(&zs, 16 + MAX_WBITS) != Z_OK)
     return absl::InternalError(absl::StrCat(name, ": zlib inflateInit2 failed"));
@@ -41,8 +42,13 @@ absl::Status Gunzip(absl::string_view in, const std::string& name, std::string* 
   out->clear();
   size_t used = 0;
   int rc = Z_OK;
+  const uint64_t cap = static_cast<uint64_t>(budget->left());
   while (rc != Z_STREAM_END) {
-    if (out->size() - used < (1u << 16)) out->resize(std::max<size_t>(out->size() * 2, 1u << 20));
+    if (out->size() - used < (1u << 16)) {
+      if (used > cap) break;
+      const uint64_t grow = std::max<size_t>(out->size() * 2, 1u << 20);
+      out->resize(static_cast<size_t>(std::min<uint64_t>(grow, cap + 1)));
+    }
     zs.next_out = reinterpret_cast<Bytef*>(out->data() + used);
     zs.avail_out = static_cast<uInt>(std::min<size_t>(out->size() - used, UINT32_MAX));
     const size_t before = zs.avail_out;
@@ -58,8 +64,12 @@ absl::Status Gunzip(absl::string_view in, const std::string& name, std::string* 
     }
   }
   inflateEnd(&zs);
+  if (used > cap) {
+    std::string().swap(*out);
+    return budget->Exceeded(name, "the gzip content");
+  }
   out->resize(used);
-  return absl::OkStatus();
+  return budget->Take(used, name, "the gzip content");
 }
 
 absl::string_view StripGz(absl::string_view path) {
@@ -143,7 +153,7 @@ absl::StatusOr<SegmentedMesh> Finish(ParsedMesh& p, const std::string& path, siz
 }
 
 absl::Status ParseBytes(MeshFormat f, absl::string_view bytes, const std::string& name,
-                        ParsedMesh* p) {
+                        io::DecodeBudget* budget, ParsedMesh* p) {
   if (bytes.empty())
     return absl::InvalidArgumentError(absl::StrCat(name, ":1: empty file"));
   p->format = f;
@@ -156,7 +166,7 @@ absl::Status ParseBytes(MeshFormat f, absl::string_view bytes, const std::string
     case MeshFormat::kGmsh41:
       return io::ParseGmsh(bytes, name, p);
     case MeshFormat::kVtu:
-      return io::ParseVtu(bytes, name, p);
+      return io::ParseVtu(bytes, name, p, budget);
     case MeshFormat::kVtk:
       return io::ParseVtk(bytes, name, p);
     case MeshFormat::kTetgen:
@@ -191,11 +201,11 @@ std::string TetgenStem(absl::string_view path) {
 
 // Reads STEM+ext or STEM+ext+".gz", whichever exists (the first). "" path when neither.
 absl::Status ReadTetgenPart(const std::string& stem, const char* ext, bool required,
-                            std::string* used_path, FileBytes* out) {
+                            io::DecodeBudget* budget, std::string* used_path, FileBytes* out) {
   for (const std::string& c : {absl::StrCat(stem, ext), absl::StrCat(stem, ext, ".gz")}) {
     if (::access(c.c_str(), F_OK) == 0) {
       *used_path = c;
-      return out->Read(c);
+      return out->Read(c, budget);
     }
   }
   used_path->clear();
@@ -211,9 +221,10 @@ absl::StatusOr<SegmentedMesh> ReadTetgen(const std::string& path, const ReadOpti
   const std::string stem = TetgenStem(path);
   std::string node_path, ele_path, face_path;
   FileBytes node, ele, face;
-  if (auto s = ReadTetgenPart(stem, ".node", true, &node_path, &node); !s.ok()) return s;
-  if (auto s = ReadTetgenPart(stem, ".ele", true, &ele_path, &ele); !s.ok()) return s;
-  if (auto s = ReadTetgenPart(stem, ".face", false, &face_path, &face); !s.ok()) return s;
+  io::DecodeBudget budget(options.max_decoded_bytes);
+  if (auto s = ReadTetgenPart(stem, ".node", true, &budget, &node_path, &node); !s.ok()) return s;
+  if (auto s = ReadTetgenPart(stem, ".ele", true, &budget, &ele_path, &ele); !s.ok()) return s;
+  if (auto s = ReadTetgenPart(stem, ".face", false, &budget, &face_path, &face); !s.ok()) return s;
   ParsedMesh p;
   p.format = MeshFormat::kTetgen;
   if (auto s = io::ParseTetgen(node.view(), node_path, ele.view(), ele_path, face.view(),
@@ -369,11 +380,12 @@ absl::StatusOr<SegmentedMesh> ReadMesh(const std::string& path, const ReadOption
   if (f == MeshFormat::kAuto) f = FormatFromPath(path);
   if (f == MeshFormat::kTetgen) return ReadTetgen(path, options, report);
   FileBytes bytes;
-  if (auto s = bytes.Read(path); !s.ok()) return s;
+  io::DecodeBudget budget(options.max_decoded_bytes);
+  if (auto s = bytes.Read(path, &budget); !s.ok()) return s;
   auto rf = ResolveFormat(f, path, bytes.view());
   if (!rf.ok()) return rf.status();
   ParsedMesh p;
-  if (auto s = ParseBytes(*rf, bytes.view(), path, &p); !s.ok()) return s;
+  if (auto s = ParseBytes(*rf, bytes.view(), path, &budget, &p); !s.ok()) return s;
   const size_t n = bytes.size();
   bytes.Release();
   return Finish(p, path, n, options, report);
@@ -383,14 +395,15 @@ absl::StatusOr<SegmentedMesh> ReadMeshFromBytes(absl::string_view bytes, absl::s
                                                 const ReadOptions& options, ReadReport* report) {
   const std::string n(name);
   std::string inflated;
+  io::DecodeBudget budget(options.max_decoded_bytes);
   if (HasGzipMagic(bytes)) {
-    if (auto s = Gunzip(bytes, n, &inflated); !s.ok()) return s;
+    if (auto s = Gunzip(bytes, n, &budget, &inflated); !s.ok()) return s;
     bytes = inflated;
   }
   auto rf = ResolveFormat(options.format, name, bytes);
   if (!rf.ok()) return rf.status();
   ParsedMesh p;
-  if (auto s = ParseBytes(*rf, bytes, n, &p); !s.ok()) return s;
+  if (auto s = ParseBytes(*rf, bytes, n, &budget, &p); !s.ok()) return s;
   return Finish(p, n, bytes.size(), options, report);
 }
 

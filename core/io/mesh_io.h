@@ -38,6 +38,11 @@ struct ReadOptions {
   // Keep the tet neighbours that validation builds in ReadReport::neighbors (ComputeStats and
   // the engine can take them instead of building them again).
   bool keep_neighbors = false;
+  // Decoded-size budget: the bytes that compressed or encoded input (gzip, VTU zlib blocks and
+  // base64) may expand to, in total. Over it the read fails with RESOURCE_EXHAUSTED naming the
+  // limit, before the memory is allocated. <= 0: no limit.
+  int64_t max_decoded_bytes = kDefaultMaxDecodedBytes;
+  static constexpr int64_t kDefaultMaxDecodedBytes = int64_t{4096} << 20;
 };
 
 struct ReadReport {

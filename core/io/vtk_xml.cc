@@ -33,8 +33,9 @@ struct Tag {
 
 class VtuReader {
  public:
-  VtuReader(absl::string_view data, const std::string& path, ParsedMesh* out)
-      : data_(data), path_(path), out_(out) {}
+  VtuReader(absl::string_view data, const std::string& path, ParsedMesh* out,
+            DecodeBudget* budget)
+      : data_(data), path_(path), out_(out), budget_(budget ? budget : &unlimited_) {}
   absl::Status Run();
 
  private:
@@ -56,6 +57,10 @@ class VtuReader {
   absl::Status Decode(const Tag& tag, size_t content_end, std::vector<T>* out,
                       std::vector<uint64_t>* where = nullptr);
   absl::Status Inflate(absl::string_view b64, size_t pos, std::string* raw);
+  // Reserves `bytes` of decoded output from the budget (RESOURCE_EXHAUSTED naming line `pos`).
+  absl::Status TakeBudget(uint64_t bytes, size_t pos, absl::string_view what) {
+    return budget_->Take(bytes, absl::StrCat(path_, ":", LineOf(pos)), what);
+  }
   // Inflates `nb` zlib blocks of `comp` whose sizes are in header `h` (after 3 words).
   absl::Status InflateBlocks(absl::string_view comp, const std::string& h, uint64_t nb,
                              uint64_t bs, uint64_t last, size_t pos, std::string* raw);
@@ -66,6 +71,8 @@ class VtuReader {
   absl::string_view data_;
   std::string path_;
   ParsedMesh* out_;
+  DecodeBudget unlimited_{0};
+  DecodeBudget* budget_;  // what base64 and zlib blocks may decode to, in total
   bool big_endian_ = false, compressed_ = false;
   size_t header_size_ = 4;
   size_t structure_end_ = 0;   // start of <AppendedData>, or the data's end
@@ -191,6 +198,7 @@ absl::Status VtuReader::Inflate(absl::string_view b64_in, size_t pos, std::strin
   std::string stripped;
   const absl::string_view b64 = StripSpace(b64_in, &stripped);
   const size_t hs = header_size_;
+  TF_RETURN_IF_ERROR(TakeBudget(b64.size() / 4 * 3 + 3, pos, "the base64 data"));
   if (!compressed_) {
     raw->clear();
     if (DecodeBase64(b64, raw) && raw->size() >= hs) {
@@ -254,6 +262,8 @@ absl::Status VtuReader::InflateBlocks(absl::string_view comp, const std::string&
     in_at[i + 1] = in_at[i] + cs;
     out_at[i + 1] = out_at[i] + us;
   }
+  // The output is zero-filled at the size the header claims: that size is checked first.
+  TF_RETURN_IF_ERROR(TakeBudget(out_at[nb], pos, absl::StrCat("the ", nb, " zlib blocks")));
   raw->resize(out_at[nb]);
   int64_t first_bad = static_cast<int64_t>(nb);
   std::vector<int> rc(nb, Z_OK);
@@ -339,15 +349,29 @@ absl::Status VtuReader::Decode(const Tag& tag, size_t content_end, std::vector<T
         const uint64_t nb = HeaderWord(rest, 0, hs, swap);
         const uint64_t bs = HeaderWord(rest, 1, hs, swap);
         const uint64_t last = HeaderWord(rest, 2, hs, swap);
-        if (nb > (data_.size() - start) / hs) return ErrorAt(tag.begin, "appended data truncated");
+        // The header (3 + nb words) and every block must lie inside the data.
+        if (nb > (data_.size() - start) / hs - 3)
+          return ErrorAt(tag.begin, absl::StrCat("appended data truncated (a header of ", nb,
+                                                 " compressed blocks runs past the end)"));
         const std::string h(data_.substr(start, (3 + nb) * hs));
-        size_t at = start + (3 + nb) * hs;
-        for (uint64_t i = 0; i < nb; ++i) {
+        const size_t first = start + (3 + nb) * hs;
+        uint64_t total = 0;
+        for (uint64_t i = 0, at = first; i < nb; ++i) {
           const uint64_t cs = HeaderWord(h, 3 + i, hs, swap);
           const uint64_t us = (i + 1 == nb && last != 0) ? last : bs;
-          if (cs > data_.size() - at || us > (1u << 30)) return ErrorAt(tag.begin, "appended data truncated");
+          if (cs > data_.size() - at || us > (1u << 30))
+            return ErrorAt(tag.begin, absl::StrCat("appended compressed block ", i,
+                                                   " runs past the end of the data (truncated?)"));
           if (us > cs * 1100 + 1024)
             return ErrorAt(tag.begin, "a compressed block claims more bytes than zlib can produce");
+          at += cs;
+          total += us;
+        }
+        TF_RETURN_IF_ERROR(TakeBudget(total, tag.begin, absl::StrCat("the ", nb, " zlib blocks")));
+        raw.reserve(total);
+        for (uint64_t i = 0, at = first; i < nb; ++i) {
+          const uint64_t cs = HeaderWord(h, 3 + i, hs, swap);
+          const uint64_t us = (i + 1 == nb && last != 0) ? last : bs;
           const size_t old = raw.size();
           raw.resize(old + us);
           uLongf dest = us;
@@ -572,8 +596,9 @@ void AppendBinaryArray(std::string* o, const std::string& raw, bool compress) {
 
 }  // namespace
 
-absl::Status ParseVtu(absl::string_view data, const std::string& path, ParsedMesh* out) {
-  VtuReader r(data, path, out);
+absl::Status ParseVtu(absl::string_view data, const std::string& path, ParsedMesh* out,
+                      DecodeBudget* budget) {
+  VtuReader r(data, path, out, budget);
   return r.Run();
 }
 

@@ -1,6 +1,10 @@
 #include "client/cpp/cli/cli_io.h"
 
 #include <cstdio>
+#include <cstdlib>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
 
 #include "core/pipeline/options.h"
 
@@ -24,6 +28,15 @@ absl::StatusOr<SegmentedMesh> ReadMeshForCli(const std::string& path, const Pars
     ro.validate.allow_tangled |= SetOption(o, "untangle", v.empty() ? "true" : v).ok() && o.untangle;
   }
   ro.keep_neighbors = keep_neighbors && report != nullptr;
+  // The decoded-size budget (gzip, VTU zlib/base64): the server's default unless
+  // TETFLOW_MAX_DECODED_MB says otherwise.
+  if (const char* e = std::getenv("TETFLOW_MAX_DECODED_MB"); e != nullptr && *e != '\0') {
+    int64_t mb = 0;
+    if (!absl::SimpleAtoi(e, &mb) || mb < 0)
+      return absl::InvalidArgumentError(
+          absl::StrCat("TETFLOW_MAX_DECODED_MB='", e, "': not a number of MiB (0 = no limit)"));
+    ro.max_decoded_bytes = mb << 20;
+  }
   ReadReport local;
   auto m = ReadMesh(path, ro, report ? report : &local);
   if (m.ok()) {
