@@ -1,5 +1,7 @@
 #include "core/mesh/adjacency.h"
 
+#include "core/mesh/cancellable_setup.h"
+
 #include <algorithm>
 #include <memory>
 
@@ -8,16 +10,26 @@
 namespace tetflow {
 
 VertexTets BuildVertexTets(const SegmentedMesh& mesh) {
+  return *BuildVertexTets(mesh, CancelCheck());
+}
+
+absl::StatusOr<VertexTets> BuildVertexTets(const SegmentedMesh& mesh, const CancelCheck& cancelled) {
+  constexpr size_t kPoll = size_t{1} << 22;  // tets between polls (a few ms each)
+  auto stop = [&](size_t t) { return cancelled && t % kPoll == 0 && cancelled(); };
   VertexTets vt;
   const size_t nv = mesh.points.size();
   vt.offsets.assign(nv + 1, 0);
-  for (const Tet& t : mesh.tets)
-    for (int32_t v : t) ++vt.offsets[v + 1];
+  for (size_t t = 0; t < mesh.tets.size(); ++t) {
+    if (stop(t)) return absl::CancelledError("cancelled while building vertex->tets");
+    for (int32_t v : mesh.tets[t]) ++vt.offsets[v + 1];
+  }
   for (size_t i = 0; i < nv; ++i) vt.offsets[i + 1] += vt.offsets[i];
   vt.tets.resize(vt.offsets[nv]);
   std::vector<int64_t> fill(vt.offsets.begin(), vt.offsets.end() - 1);
-  for (size_t t = 0; t < mesh.tets.size(); ++t)
+  for (size_t t = 0; t < mesh.tets.size(); ++t) {
+    if (stop(t)) return absl::CancelledError("cancelled while building vertex->tets");
     for (int32_t v : mesh.tets[t]) vt.tets[fill[v]++] = static_cast<int32_t>(t);
+  }
   return vt;
 }
 
@@ -57,6 +69,14 @@ struct BadFace {
 }  // namespace
 
 absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMatchError* error) {
+  return BuildTetNeighbors(mesh, error, CancelCheck());
+}
+
+absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMatchError* error,
+                                               const CancelCheck& cancelled) {
+  auto stop = [&] { return cancelled && cancelled(); };
+  const auto kCancelled = [] { return absl::CancelledError("cancelled while matching faces"); };
+  if (stop()) return kCancelled();
   const int64_t nv = static_cast<int64_t>(mesh.points.size());
   const int64_t nt = static_cast<int64_t>(mesh.tets.size());
   if (nt >= (int64_t{1} << 30))
@@ -98,6 +118,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
   if (bad_index < nt)
     return absl::InvalidArgumentError(absl::StrFormat(
         "tet %d has a vertex index out of range 1..%d", bad_index + 1, nv));
+  if (stop()) return kCancelled();
   // Rounds of consecutive partitions holding at most kRoundFaces faces (or one partition):
   // one round's records at a time, in one buffer reused by every round, so that the memory
   // touched stays small (fresh memory is expensive on virtual machines).
@@ -125,6 +146,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
   int64_t first_duplicate = nt;
   const int64_t span = int64_t{1} << shift;
   for (size_t r = 0; r + 1 < round_first.size(); ++r) {
+    if (stop()) return kCancelled();
     const int64_t p0 = round_first[r], p1 = round_first[r + 1];
     // Write positions: chunk k's faces of partition p follow those of chunks < k.
     {
@@ -184,17 +206,27 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
           const int64_t m = hi - lo;
           lo = hi;
           if (m < 2) continue;
-          // Stable insertion sort by (b, c): small buckets (a vertex's faces where it is the
-          // smallest, about a dozen).
-          for (int64_t x = 1; x < m; ++x) {
-            const FaceRecord r = bucket[x];
-            int64_t y = x;
-            while (y > 0 && (bucket[y - 1].b > r.b ||
-                             (bucket[y - 1].b == r.b && bucket[y - 1].c > r.c))) {
-              bucket[y] = bucket[y - 1];
-              --y;
+          // Sorted by (b, c, id): ids increase within the bucket (the counting sort is stable),
+          // so equal faces keep the tet order whichever sort runs. Buckets are small (a
+          // vertex's faces where it is the smallest, about a dozen) except around a vertex of
+          // very high valence, where insertion sort would be quadratic.
+          if (m > 32) {
+            std::sort(bucket, bucket + m, [](const FaceRecord& p, const FaceRecord& q) {
+              if (p.b != q.b) return p.b < q.b;
+              if (p.c != q.c) return p.c < q.c;
+              return p.id < q.id;
+            });
+          } else {
+            for (int64_t x = 1; x < m; ++x) {  // stable insertion sort by (b, c)
+              const FaceRecord r = bucket[x];
+              int64_t y = x;
+              while (y > 0 && (bucket[y - 1].b > r.b ||
+                               (bucket[y - 1].b == r.b && bucket[y - 1].c > r.c))) {
+                bucket[y] = bucket[y - 1];
+                --y;
+              }
+              bucket[y] = r;
             }
-            bucket[y] = r;
           }
           for (int64_t x = 0; x < m;) {
             int64_t y = x + 1;
@@ -219,6 +251,7 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
     }
   }
   rec.reset();
+  if (stop()) return kCancelled();
   for (const BadFace& b : bad) {
     if (b.a < 0) continue;
     const std::vector<int32_t>& tets = b.tets;

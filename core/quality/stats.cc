@@ -1,5 +1,7 @@
 #include "core/quality/stats.h"
 
+#include "core/quality/cancellable_stats.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -66,6 +68,11 @@ struct Partial {
 }  // namespace
 
 QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbors) {
+  return *ComputeStats(mesh, neighbors, CancelCheck());
+}
+
+absl::StatusOr<QualityStats> ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbors,
+                                          const CancelCheck& cancelled) {
   QualityStats s;
   s.vertices = static_cast<int64_t>(mesh.points.size());
   s.tets = static_cast<int64_t>(mesh.tets.size());
@@ -73,7 +80,8 @@ QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbo
   const int64_t nt = s.tets;
   TetNeighbors built;
   if (neighbors == nullptr || neighbors->size() != mesh.tets.size()) {
-    auto nb = BuildTetNeighbors(mesh);
+    auto nb = BuildTetNeighbors(mesh, nullptr, cancelled);
+    if (absl::IsCancelled(nb.status())) return nb.status();
     if (nb.ok()) built = *std::move(nb);
     neighbors = &built;
   }
@@ -83,72 +91,78 @@ QualityStats ComputeStats(const SegmentedMesh& mesh, const TetNeighbors* neighbo
   std::vector<Partial> parts(nblocks);
   const auto& P = mesh.points;
   const auto& edges = Edges().c;
+  // Groups of blocks between cancellation polls; the partial sums stay per block.
+  constexpr int64_t kGroup = 64;
+  for (int64_t g0 = 0; g0 < nblocks; g0 += kGroup) {
+    if (cancelled && cancelled()) return absl::CancelledError("cancelled while computing statistics");
+    const int64_t g1 = std::min(nblocks, g0 + kGroup);
 #pragma omp parallel for schedule(dynamic, 1)
-  for (int64_t b = 0; b < nblocks; ++b) {
-    Partial& p = parts[b];
-    const int64_t end = std::min(nt, (b + 1) * kBlock);
-    int32_t last_label = 0;
-    LabelStats* last = nullptr;  // the entry of last_label (the map does not grow between)
-    for (int64_t t = b * kBlock; t < end; ++t) {
-      // The points and neighbour labels of a tet a few ahead are fetched early: they are
-      // scattered in memory unless the file orders its tets spatially.
-      if (t + kPrefetch < end) {
-        const Tet& w = mesh.tets[t + kPrefetch];
-        for (int i = 0; i < 4; ++i) __builtin_prefetch(P[w[i]].data());
-        if (with_interfaces)
-          for (int32_t o : (*neighbors)[t + kPrefetch])
-            if (o != kNoTet) __builtin_prefetch(&mesh.labels[o]);
+    for (int64_t b = g0; b < g1; ++b) {
+      Partial& p = parts[b];
+      const int64_t end = std::min(nt, (b + 1) * kBlock);
+      int32_t last_label = 0;
+      LabelStats* last = nullptr;  // the entry of last_label (the map does not grow between)
+      for (int64_t t = b * kBlock; t < end; ++t) {
+        // The points and neighbour labels of a tet a few ahead are fetched early: they are
+        // scattered in memory unless the file orders its tets spatially.
+        if (t + kPrefetch < end) {
+          const Tet& w = mesh.tets[t + kPrefetch];
+          for (int i = 0; i < 4; ++i) __builtin_prefetch(P[w[i]].data());
+          if (with_interfaces)
+            for (int32_t o : (*neighbors)[t + kPrefetch])
+              if (o != kNoTet) __builtin_prefetch(&mesh.labels[o]);
+        }
+        const Tet& v = mesh.tets[t];
+        const Vec3 &a = P[v[0]], &bb = P[v[1]], &c = P[v[2]], &d = P[v[3]];
+        const double V = SignedVolume(a, bb, c, d);
+        const double ss = SumSquaredEdges(a, bb, c, d);
+        double q = ss > 0 ? kLiuJoeConstant * V / (ss * std::sqrt(ss)) : 0.0;
+        if (std::isnan(q)) q = 0.0;
+        p.q_min = std::min(p.q_min, q);
+        p.q_max = std::max(p.q_max, q);
+        p.q_sum += q;
+        p.volume += V;
+        int bin = 0;
+        while (bin < 4 && q >= kQEdges[bin]) ++bin;
+        ++p.bins[bin];
+        if (V <= 0) ++p.inverted;
+        for (const auto& e : kTetEdges) p.edge_sum += (P[v[e[1]]] - P[v[e[0]]]).norm();
+        const DihedralSummary dh = SummarizeDihedrals(a, bb, c, d);
+        for (double x : dh.cosine) ++p.hist[DegreeBin(edges, x)];
+        const double lo = dh.min * kRadToDeg, hi = dh.max * kRadToDeg;
+        p.d_min = std::min(p.d_min, lo);
+        p.d_max = std::max(p.d_max, hi);
+        for (int k = 0; k < 4; ++k)
+          if (lo < kDihedralThresholdsDeg[k]) ++p.below[k];
+        if (hi > 160) ++p.above160;
+        if (hi > 170) ++p.above170;
+        const int32_t la = mesh.labels[t];
+        if (la != last_label || last == nullptr) {
+          last_label = la;
+          last = &p.per_label[la];
+        }
+        ++last->tets;
+        last->volume += V;
+        if (!with_interfaces) continue;
+        for (int f = 0; f < 4; ++f) {
+          const int32_t o = (*neighbors)[t][f];
+          if (o != kNoTet && o < t) continue;
+          const int32_t lb = o == kNoTet ? 0 : mesh.labels[o];
+          if (la == lb) continue;
+          const auto& fv = kTetFaces[f];
+          const double area =
+              0.5 * (P[v[fv[1]]] - P[v[fv[0]]]).cross(P[v[fv[2]]] - P[v[fv[0]]]).norm();
+          ++p.interface_triangles;
+          (lb == 0 ? p.exterior_area : p.interface_area) += area;
+          const uint32_t l0 = static_cast<uint32_t>(std::min(la, lb));
+          const uint32_t l1 = static_cast<uint32_t>(std::max(la, lb));
+          const uint64_t key = (uint64_t{l0} << 32) | l1;
+          if (p.pairs.empty() || p.pairs.back() != key) p.pairs.push_back(key);
+        }
       }
-      const Tet& v = mesh.tets[t];
-      const Vec3 &a = P[v[0]], &bb = P[v[1]], &c = P[v[2]], &d = P[v[3]];
-      const double V = SignedVolume(a, bb, c, d);
-      const double ss = SumSquaredEdges(a, bb, c, d);
-      double q = ss > 0 ? kLiuJoeConstant * V / (ss * std::sqrt(ss)) : 0.0;
-      if (std::isnan(q)) q = 0.0;
-      p.q_min = std::min(p.q_min, q);
-      p.q_max = std::max(p.q_max, q);
-      p.q_sum += q;
-      p.volume += V;
-      int bin = 0;
-      while (bin < 4 && q >= kQEdges[bin]) ++bin;
-      ++p.bins[bin];
-      if (V <= 0) ++p.inverted;
-      for (const auto& e : kTetEdges) p.edge_sum += (P[v[e[1]]] - P[v[e[0]]]).norm();
-      const DihedralSummary dh = SummarizeDihedrals(a, bb, c, d);
-      for (double x : dh.cosine) ++p.hist[DegreeBin(edges, x)];
-      const double lo = dh.min * kRadToDeg, hi = dh.max * kRadToDeg;
-      p.d_min = std::min(p.d_min, lo);
-      p.d_max = std::max(p.d_max, hi);
-      for (int k = 0; k < 4; ++k)
-        if (lo < kDihedralThresholdsDeg[k]) ++p.below[k];
-      if (hi > 160) ++p.above160;
-      if (hi > 170) ++p.above170;
-      const int32_t la = mesh.labels[t];
-      if (la != last_label || last == nullptr) {
-        last_label = la;
-        last = &p.per_label[la];
-      }
-      ++last->tets;
-      last->volume += V;
-      if (!with_interfaces) continue;
-      for (int f = 0; f < 4; ++f) {
-        const int32_t o = (*neighbors)[t][f];
-        if (o != kNoTet && o < t) continue;
-        const int32_t lb = o == kNoTet ? 0 : mesh.labels[o];
-        if (la == lb) continue;
-        const auto& fv = kTetFaces[f];
-        const double area =
-            0.5 * (P[v[fv[1]]] - P[v[fv[0]]]).cross(P[v[fv[2]]] - P[v[fv[0]]]).norm();
-        ++p.interface_triangles;
-        (lb == 0 ? p.exterior_area : p.interface_area) += area;
-        const uint32_t l0 = static_cast<uint32_t>(std::min(la, lb));
-        const uint32_t l1 = static_cast<uint32_t>(std::max(la, lb));
-        const uint64_t key = (uint64_t{l0} << 32) | l1;
-        if (p.pairs.empty() || p.pairs.back() != key) p.pairs.push_back(key);
-      }
+      std::sort(p.pairs.begin(), p.pairs.end());
+      p.pairs.erase(std::unique(p.pairs.begin(), p.pairs.end()), p.pairs.end());
     }
-    std::sort(p.pairs.begin(), p.pairs.end());
-    p.pairs.erase(std::unique(p.pairs.begin(), p.pairs.end()), p.pairs.end());
   }
   absl::flat_hash_set<uint64_t> pairs;
   if (nt > 0) {
