@@ -27,6 +27,8 @@ add_library(tetflow_server_lib STATIC
   ${CMAKE_CURRENT_BINARY_DIR}/http_assets.cc
   metrics.cc
   job_access.cc
+  field_limits.cc
+  idle_watchdog.cc
   job_manager.cc
   mesh_convert.cc
   server.cc

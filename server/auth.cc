@@ -1,5 +1,6 @@
 #include "server/auth.h"
 
+#include <algorithm>
 #include <fstream>
 
 #include "absl/strings/ascii.h"
@@ -16,6 +17,18 @@ std::string TenantOfToken(const std::string& token) {
   uint64_t h = 1469598103934665603ull;  // FNV-1a
   for (unsigned char c : token) h = (h ^ c) * 1099511628211ull;
   return absl::StrFormat("token-%016x", h);
+}
+
+// Equality in time that depends only on the lengths, not on where the first difference is.
+bool ConstantTimeEquals(absl::string_view a, absl::string_view b) {
+  unsigned char diff = a.size() == b.size() ? 0 : 1;
+  const size_t n = std::max(a.size(), b.size());
+  for (size_t i = 0; i < n; ++i) {
+    const unsigned char x = i < a.size() ? static_cast<unsigned char>(a[i]) : 0;
+    const unsigned char y = i < b.size() ? static_cast<unsigned char>(b[i]) : 0;
+    diff |= x ^ y;
+  }
+  return diff == 0;
 }
 
 }  // namespace
@@ -64,10 +77,14 @@ absl::StatusOr<std::string> TokenAuth::AuthenticateHeader(const absl::string_vie
   const absl::string_view v = absl::StripAsciiWhitespace(*authorization);
   if (!absl::StartsWithIgnoreCase(v, "bearer "))
     return absl::UnauthenticatedError("authorization metadata is not 'Bearer TOKEN'");
-  const std::string token(absl::StripAsciiWhitespace(v.substr(7)));
-  auto t = tokens_.find(token);
-  if (t == tokens_.end()) return absl::UnauthenticatedError("invalid token");
-  return t->second;
+  const absl::string_view token = absl::StripAsciiWhitespace(v.substr(7));
+  // Every token is compared, each in constant time: how long the check takes says nothing
+  // about how much of a guess was right.
+  const std::string* tenant = nullptr;
+  for (const auto& [t, who] : tokens_)
+    if (ConstantTimeEquals(t, token) && tenant == nullptr) tenant = &who;
+  if (tenant == nullptr) return absl::UnauthenticatedError("invalid token");
+  return *tenant;
 }
 
 }  // namespace tetflow::server

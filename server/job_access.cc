@@ -42,10 +42,11 @@ absl::Status FollowJobEvents(JobManager& jobs, const std::string& job_id, int64_
     }
     if (IsTerminal(now->job.state()) && now->job.last_sequence() <= after) return absl::OkStatus();
     if (now->job.last_sequence() > after) continue;
-    while (!jobs.WaitForEvent(job_id, after, absl::Now() + absl::Milliseconds(250))) {
+    // Woken by the job manager when an event is stored or the job ends or is deleted (the data
+    // directory is locked: no other process writes it); the timeout only runs `poll` (a watcher
+    // gone, a shutdown) and does not read the store.
+    while (!jobs.WaitForEvent(job_id, after, absl::Now() + absl::Milliseconds(500))) {
       if (absl::Status s = poll(); !s.ok()) return s;
-      auto again = store.GetJob(job_id);  // deleted, or changed by another process
-      if (!again.ok() || again->job.last_sequence() > after) break;
     }
   }
 }

@@ -1,9 +1,13 @@
 #include "server/job_manager.h"
 
+#include <algorithm>
 #include <cstdio>
+#include <exception>
+#include <new>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "server/field_limits.h"
 
 namespace tetflow::server {
 namespace {
@@ -26,7 +30,33 @@ void SetError(v1::Error* e, const absl::Status& s) {
   e->set_message(std::string(s.message()));
 }
 
+// Runs `f`, turning an exception into a status: one job's failure (out of memory, a bug)
+// must not end the process that serves everyone else's.
+template <typename F>
+absl::Status Isolated(const char* what, F&& f) {
+  try {
+    return f();
+  } catch (const std::bad_alloc&) {
+    return absl::ResourceExhaustedError(
+        absl::StrCat(what, " ran out of memory (std::bad_alloc); the server keeps serving"));
+  } catch (const std::exception& e) {
+    return absl::InternalError(absl::StrCat(what, " failed with an exception: ", e.what()));
+  } catch (...) {
+    return absl::InternalError(absl::StrCat(what, " failed with an unknown exception"));
+  }
+}
+
 }  // namespace
+
+// The job a request_id already names, when `again` submits the same thing.
+absl::StatusOr<StoredJob> SameSubmit(const StoredJob& existing, const StoredJob& again) {
+  if (!existing.fingerprint.empty() && !again.fingerprint.empty() &&
+      existing.fingerprint != again.fingerprint)
+    return absl::AlreadyExistsError(absl::StrCat(
+        "request_id '", again.job.request_id(), "' was already used for job ",
+        existing.job.job_id(), " with another mesh or other options; use a new request_id"));
+  return existing;
+}
 
 bool IsTerminal(v1::JobState s) {
   return s == v1::SUCCEEDED || s == v1::FAILED || s == v1::CANCELLED;
@@ -95,6 +125,10 @@ absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to,
     job.job.set_state(from);
     return s;
   }
+  if (IsTerminal(to) && !options_.keep_inputs)
+    if (absl::Status d = store_->DeleteBlob(job.job.job_id(), "input"); !d.ok())
+      std::fprintf(stderr, "tetflow-server: job %s: dropping its input: %s\n", job.job.job_id().c_str(),
+                   d.ToString().c_str());
   std::string what = reason;
   if (to == v1::RUNNING)
     what += absl::StrFormat(" (attempt %d, queued %.3fs)", job.job.attempts(),
@@ -117,11 +151,20 @@ absl::Status JobManager::Start() {
     if (!page.ok()) return page.status();
     for (StoredJob& j : page->jobs) {
       if (j.job.state() == v1::RUNNING) {
-        absl::Status s = options_.requeue_interrupted
-                             ? TransitionLocked(j, v1::QUEUED, "interrupted: re-queued after restart",
-                                                absl::OkStatus())
-                             : TransitionLocked(j, v1::FAILED, "interrupted",
-                                                absl::AbortedError("interrupted"));
+        absl::Status s;
+        if (!options_.requeue_interrupted) {
+          s = TransitionLocked(j, v1::FAILED, "interrupted", absl::AbortedError("interrupted"));
+        } else if (options_.max_attempts > 0 && j.job.attempts() >= options_.max_attempts) {
+          s = TransitionLocked(
+              j, v1::FAILED, "interrupted too often",
+              absl::AbortedError(absl::StrFormat(
+                  "interrupted: the server stopped during each of the %d attempts of this job "
+                  "(max_attempts %d); not re-queued",
+                  j.job.attempts(), options_.max_attempts)));
+        } else {
+          s = TransitionLocked(j, v1::QUEUED, "interrupted: re-queued after restart",
+                               absl::OkStatus());
+        }
         if (!s.ok()) return s;
       }
       if (j.job.state() == v1::QUEUED) {
@@ -133,7 +176,66 @@ absl::Status JobManager::Start() {
   } while (!token.empty());
   for (int i = 0; i < std::max(1, options_.max_running); ++i)
     workers_.emplace_back([this] { Worker(); });
+  if (options_.retain > absl::ZeroDuration()) janitor_ = std::thread([this] { Janitor(); });
   return absl::OkStatus();
+}
+
+absl::Status JobManager::CheckQuota(const std::string& owner, int64_t incoming_bytes) const {
+  const JobManagerOptions& o = options_;
+  if (o.tenant_max_jobs <= 0 && o.tenant_max_active <= 0 && o.tenant_max_bytes <= 0)
+    return absl::OkStatus();
+  auto u = store_->Usage(owner);
+  if (!u.ok()) return u.status();
+  const std::string who = owner.empty() ? std::string("this server's") : absl::StrCat("tenant '", owner, "''s");
+  if (o.tenant_max_jobs > 0 && u->jobs + 1 > o.tenant_max_jobs)
+    return absl::ResourceExhaustedError(absl::StrCat(
+        who, " quota of ", o.tenant_max_jobs, " stored jobs is used (", u->jobs,
+        "): delete finished jobs first"));
+  if (o.tenant_max_active > 0 && u->active + 1 > o.tenant_max_active)
+    return absl::ResourceExhaustedError(absl::StrCat(
+        who, " quota of ", o.tenant_max_active, " queued + running jobs is used (", u->active,
+        "): wait for some to end"));
+  if (o.tenant_max_bytes > 0 && u->bytes + incoming_bytes > o.tenant_max_bytes)
+    return absl::ResourceExhaustedError(absl::StrCat(
+        who, " quota of ", o.tenant_max_bytes, " stored bytes would be passed (", u->bytes,
+        " stored + ", incoming_bytes, " new): delete finished jobs first"));
+  return absl::OkStatus();
+}
+
+void JobManager::Janitor() {
+  const absl::Duration every =
+      std::clamp(options_.retain / 4, absl::Milliseconds(200), absl::Seconds(60));
+  std::unique_lock<std::mutex> lock(mu_);
+  while (!stopping_) {
+    lock.unlock();
+    ExpireOnce();
+    lock.lock();
+    janitor_cv_.wait_for(lock, absl::ToChronoNanoseconds(every), [&] { return stopping_.load(); });
+  }
+}
+
+void JobManager::ExpireOnce() {
+  const absl::Time cutoff = absl::Now() - options_.retain;
+  std::vector<std::string> expired;
+  std::string token;
+  do {
+    auto page = store_->ListJobs(std::nullopt, {v1::SUCCEEDED, v1::FAILED, v1::CANCELLED}, token, 500);
+    if (!page.ok()) {
+      std::fprintf(stderr, "tetflow-server: retention: %s\n", page.status().ToString().c_str());
+      return;
+    }
+    for (const StoredJob& j : page->jobs) {
+      const auto& e = j.job.end_time();
+      if (absl::FromUnixSeconds(e.seconds()) + absl::Nanoseconds(e.nanos()) < cutoff)
+        expired.push_back(j.job.job_id());
+    }
+    token = page->next_page_token;
+  } while (!token.empty() && !stopping_);
+  for (const std::string& id : expired) {
+    if (stopping_) return;
+    if (absl::Status s = Delete(id); !s.ok() && !absl::IsNotFound(s))
+      std::fprintf(stderr, "tetflow-server: retention: job %s: %s\n", id.c_str(), s.ToString().c_str());
+  }
 }
 
 absl::Status JobManager::CheckAccepting() const {
@@ -145,25 +247,28 @@ absl::Status JobManager::CheckAccepting() const {
   return absl::OkStatus();
 }
 
-absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created) {
+absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created, int64_t input_bytes) {
   *created = false;
   std::lock_guard<std::mutex> lock(mu_);
   if (!job.job.request_id().empty()) {
     auto existing = store_->FindByRequestId(job.owner, job.job.request_id());
-    if (existing.ok()) return existing;
+    if (existing.ok()) return SameSubmit(*existing, job);
     if (!absl::IsNotFound(existing.status())) return existing.status();
   }
   if (stopping_) return absl::UnavailableError("server is shutting down: not accepting jobs");
   if (int(queue_.size()) >= options_.max_queued)
     return absl::ResourceExhaustedError(absl::StrCat(
         "job queue is full (", queue_.size(), " queued, limit ", options_.max_queued, "): retry later"));
+  // Under mu_: concurrent submits of one tenant cannot both pass the last free slot.
+  if (absl::Status q = CheckQuota(job.owner, input_bytes); !q.ok()) return q;
   // Stored QUEUED from the start: should the process die before the first event is written,
   // the job is still recovered (and run) at the next start.
   job.job.set_state(v1::QUEUED);
   job.job.set_last_sequence(0);
   SetNow(job.job.mutable_create_time());
   auto stored = store_->CreateJob(job, created);
-  if (!stored.ok() || !*created) return stored;
+  if (!stored.ok()) return stored;
+  if (!*created) return SameSubmit(*stored, job);
   StoredJob j = *std::move(stored);
   j.job.set_state(v1::JOB_STATE_UNSPECIFIED);  // so the event and the log read "new -> QUEUED"
   if (absl::Status s = TransitionLocked(j, v1::QUEUED, "submitted", absl::OkStatus()); !s.ok()) {
@@ -278,17 +383,18 @@ void JobManager::RunOne(const std::string& job_id) {
   };
   const int attempt = run->job.job.attempts();
   auto on_step = [this, run, attempt](const v1::StepEvent& step) {
+    v1::JobEvent ev;
+    *ev.mutable_step() = step;
+    ev.mutable_step()->set_attempt(attempt);
+    TrimLabels(ev.mutable_step());
     std::lock_guard<std::mutex> lock(mu_);
     if (run->stop.load() == int(Stop::kDelete)) return;
     run->job.job.set_current_step(step.step());
     run->job.job.set_current_iteration(step.iteration());
     run->job.job.set_progress(step.progress());
     run->job.job.set_remaining_seconds(step.remaining_seconds());
-    *run->job.job.mutable_current_stats() = step.stats();
-    if (step.step() == "input") *run->job.job.mutable_initial_stats() = step.stats();
-    v1::JobEvent ev;
-    *ev.mutable_step() = step;
-    ev.mutable_step()->set_attempt(attempt);
+    *run->job.job.mutable_current_stats() = ev.step().stats();
+    if (step.step() == "input") *run->job.job.mutable_initial_stats() = ev.step().stats();
     if (absl::Status s = AppendLocked(run->job, std::move(ev)); !s.ok())
       std::fprintf(stderr, "tetflow-server: job %s: storing step event: %s\n",
                    run->job.job.job_id().c_str(), s.ToString().c_str());
@@ -300,10 +406,11 @@ void JobManager::RunOne(const std::string& job_id) {
     work = run->job.job;
   }
   std::string result;
-  absl::Status status = runner_(work, on_step, cancelled, &result);
+  absl::Status status =
+      Isolated("the job", [&] { return runner_(work, on_step, cancelled, &result); });
   const Stop stop = Stop(run->stop.load());
   if (status.ok() && stop != Stop::kDelete) {
-    if (absl::Status s = store_->PutBlob(job_id, "result", result); !s.ok()) status = s;
+    status = Isolated("storing the result", [&] { return store_->PutBlob(job_id, "result", result); });
   }
   result.clear();
   result.shrink_to_fit();
@@ -316,7 +423,11 @@ void JobManager::RunOne(const std::string& job_id) {
     return;
   }
   StoredJob& j = run->job;
-  if (work.has_initial_stats()) *j.job.mutable_initial_stats() = work.initial_stats();
+  if (work.has_initial_stats()) {
+    *j.job.mutable_initial_stats() = work.initial_stats();
+    TrimLabels(j.job.mutable_initial_stats());
+  }
+  if (work.has_final_stats()) TrimLabels(work.mutable_final_stats());
   absl::Status s;
   if (status.ok()) {
     if (work.has_final_stats()) *j.job.mutable_final_stats() = work.final_stats();
@@ -356,9 +467,11 @@ void JobManager::Shutdown(absl::Duration grace) {
       r->stop.compare_exchange_strong(expected, int(Stop::kShutdown));
     }
     joined_ = true;
+    janitor_cv_.notify_all();
   }
   for (std::thread& t : workers_) t.join();
   workers_.clear();
+  if (janitor_.joinable()) janitor_.join();
 }
 
 int JobManager::queued() const {

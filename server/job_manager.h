@@ -38,6 +38,21 @@ struct JobManagerOptions {
   // At Start(), jobs found RUNNING (the previous process died) are re-queued; when false they
   // are marked FAILED with reason "interrupted".
   bool requeue_interrupted = true;
+  // A job found RUNNING at Start() that has already started this many times (each start
+  // counts, the crashed ones included) is FAILED instead of re-queued, so that a job that
+  // takes the process down cannot crash-loop the service.
+  int max_attempts = 3;
+  // Terminal jobs whose end is older than this are deleted with their events and meshes
+  // (zero: kept until deleted).
+  absl::Duration retain = absl::ZeroDuration();
+  // Keep a job's input once it is terminal (by default it is dropped: only the result is
+  // fetched then, and the input may be gigabytes).
+  bool keep_inputs = false;
+  // Per tenant (0 = no limit): stored jobs (any state), QUEUED + RUNNING jobs, bytes of
+  // stored meshes. Over one: RESOURCE_EXHAUSTED naming it.
+  int64_t tenant_max_jobs = 0;
+  int64_t tenant_max_active = 0;
+  int64_t tenant_max_bytes = 0;
   bool log = true;               // one stderr line per transition
 };
 
@@ -55,10 +70,14 @@ class JobManager {
 
   // RESOURCE_EXHAUSTED when the queue is full, UNAVAILABLE when shutting down.
   absl::Status CheckAccepting() const;
+  // The tenant's quotas, counting `incoming_bytes` more stored and one more job.
+  absl::Status CheckQuota(const std::string& owner, int64_t incoming_bytes) const;
   // `job` has job_id, request_id, options, input fields set and its input blob stored.
   // Stores it as QUEUED and queues it. With a request_id already used by this owner, returns
-  // the existing job and *created = false.
-  absl::StatusOr<StoredJob> Submit(StoredJob job, bool* created);
+  // the existing job and *created = false, or ALREADY_EXISTS when both have a fingerprint and
+  // they differ (another mesh or other options).
+  // `input_bytes`: the size of its stored input, for the tenant's byte quota.
+  absl::StatusOr<StoredJob> Submit(StoredJob job, bool* created, int64_t input_bytes = 0);
   // Cancels a queued job at once, a running one through the runner's cancellation check
   // (the returned record is then still RUNNING). A terminal job is returned unchanged.
   absl::StatusOr<StoredJob> Cancel(const std::string& job_id);
@@ -91,6 +110,9 @@ class JobManager {
   };
 
   void Worker();
+  // Deletes terminal jobs older than options_.retain, every little while, until shutdown.
+  void Janitor();
+  void ExpireOnce();
   void RunOne(const std::string& job_id);
   // Appends a state-change (or step) event and stores `job` with it; updates the in-memory
   // sequence map and wakes watchers. Called with mu_ held.
@@ -112,6 +134,8 @@ class JobManager {
   std::map<std::string, std::shared_ptr<Running>> running_;
   std::map<std::string, int64_t> last_seq_;  // non-terminal jobs: latest event sequence
   std::vector<std::thread> workers_;
+  std::thread janitor_;
+  std::condition_variable janitor_cv_;
   std::atomic<bool> stopping_{false};
   bool started_ = false;
   bool joined_ = false;

@@ -17,6 +17,16 @@ namespace tetflow::server {
 struct StoredJob {
   v1::Job job;
   std::string owner;  // tenant that submitted it ("" when auth is off)
+  // What was submitted (the stored input and the options), so that a request_id reused for
+  // another mesh or other options is refused rather than answered with the old job.
+  std::string fingerprint;
+};
+
+// What one tenant holds in the store (for quotas).
+struct TenantUsage {
+  int64_t jobs = 0;    // stored jobs, any state
+  int64_t active = 0;  // QUEUED or RUNNING
+  int64_t bytes = 0;   // bytes of their stored meshes (inputs and results)
 };
 
 struct JobPage {
@@ -58,6 +68,9 @@ class JobStore {
                                const std::string& data) = 0;
   virtual absl::StatusOr<std::string> GetBlob(const std::string& job_id,
                                               const std::string& name) = 0;
+  // Removes one blob; OK when it did not exist.
+  virtual absl::Status DeleteBlob(const std::string& job_id, const std::string& name) = 0;
+  virtual absl::StatusOr<TenantUsage> Usage(const std::string& owner) = 0;
   // Removes blobs of jobs that have no record (left by a crash between storing a submitted
   // input and its job row). Call only while no submit is in flight (at start). Returns how many
   // jobs' blobs were removed.

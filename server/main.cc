@@ -10,6 +10,7 @@
 #include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
 #include "server/server.h"
 
 ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
@@ -19,6 +20,9 @@ ABSL_FLAG(int, max_running, 1, "jobs run concurrently");
 ABSL_FLAG(int, max_queued, 64, "queued jobs accepted before SubmitJob answers RESOURCE_EXHAUSTED");
 ABSL_FLAG(double, job_time_limit, 0, "seconds a job may run before it FAILS with DEADLINE_EXCEEDED; 0 = no limit");
 ABSL_FLAG(int64_t, max_input_mb, 4096, "largest mesh accepted, MiB (arrays: 8 bytes/coordinate, 4/id)");
+ABSL_FLAG(int64_t, max_decoded_mb, -1,
+          "largest size, MiB, that a submitted file's compressed or encoded parts (gzip, VTU zlib "
+          "and base64) may decode to; over it: RESOURCE_EXHAUSTED (-1 = --max_input_mb)");
 ABSL_FLAG(std::string, on_interrupted, "requeue",
           "jobs found RUNNING at start (the last process died): requeue | fail");
 ABSL_FLAG(double, grace, 30, "seconds running jobs get to finish on SIGTERM/SIGINT before they are re-queued");
@@ -34,6 +38,21 @@ ABSL_FLAG(std::string, http, "",
           "HOST:PORT of the HTTP side: the dashboard page (/), JSON (/api/...), job events as "
           "Server-Sent Events, Prometheus /metrics; off when empty (port 0 picks one); the same "
           "tokens as gRPC, TLS with --tls_cert/--tls_key");
+ABSL_FLAG(int, max_attempts, 3,
+          "a job found RUNNING at start that has been started this many times is FAILED, not "
+          "re-queued (a job that kills the server cannot crash-loop it); 0 = no limit");
+ABSL_FLAG(absl::Duration, retain, absl::ZeroDuration(),
+          "terminal jobs older than this (e.g. 168h) are deleted with their events and meshes; 0 = kept");
+ABSL_FLAG(bool, keep_inputs, false, "keep a job's input mesh once it is terminal (dropped by default)");
+ABSL_FLAG(int64_t, tenant_max_jobs, 0, "stored jobs per tenant, any state (0 = no limit)");
+ABSL_FLAG(int64_t, tenant_max_active, 0, "queued + running jobs per tenant (0 = no limit)");
+ABSL_FLAG(int64_t, tenant_max_mb, 0, "MiB of stored meshes per tenant (0 = no limit)");
+ABSL_FLAG(int, max_threads, 256, "threads serving gRPC calls (gRPC ResourceQuota)");
+ABSL_FLAG(int, max_concurrent_streams, 64, "concurrent calls per client connection");
+ABSL_FLAG(int, keepalive, 60, "seconds between the server's keepalive pings on a connection (0 = off)");
+ABSL_FLAG(int, max_connection_idle, 1800, "seconds a connection without calls is kept (0 = forever)");
+ABSL_FLAG(int, max_connection_age, 0, "seconds after which a connection is recycled (0 = never)");
+ABSL_FLAG(int, submit_idle, 60, "seconds a submit may wait between two messages before it is cancelled");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage("tetflow-server --data DIR [--listen HOST:PORT] [options]");
@@ -50,6 +69,8 @@ int main(int argc, char** argv) {
   sigaddset(&stop, SIGTERM);
   sigaddset(&stop, SIGINT);
   pthread_sigmask(SIG_BLOCK, &stop, nullptr);
+  // A file-size limit (RLIMIT_FSIZE) gives EFBIG on the write instead of killing the server.
+  signal(SIGXFSZ, SIG_IGN);
 
   tetflow::server::ServerConfig c;
   c.listen = absl::GetFlag(FLAGS_listen);
@@ -58,8 +79,22 @@ int main(int argc, char** argv) {
   c.jobs.max_queued = absl::GetFlag(FLAGS_max_queued);
   c.jobs.time_limit_seconds = absl::GetFlag(FLAGS_job_time_limit);
   c.jobs.log = !absl::GetFlag(FLAGS_quiet);
+  c.jobs.max_attempts = absl::GetFlag(FLAGS_max_attempts);
+  c.jobs.retain = absl::GetFlag(FLAGS_retain);
+  c.jobs.keep_inputs = absl::GetFlag(FLAGS_keep_inputs);
+  c.jobs.tenant_max_jobs = absl::GetFlag(FLAGS_tenant_max_jobs);
+  c.jobs.tenant_max_active = absl::GetFlag(FLAGS_tenant_max_active);
+  c.jobs.tenant_max_bytes = absl::GetFlag(FLAGS_tenant_max_mb) << 20;
+  c.max_threads = absl::GetFlag(FLAGS_max_threads);
+  c.max_concurrent_streams = absl::GetFlag(FLAGS_max_concurrent_streams);
+  c.keepalive_seconds = absl::GetFlag(FLAGS_keepalive);
+  c.max_connection_idle_seconds = absl::GetFlag(FLAGS_max_connection_idle);
+  c.max_connection_age_seconds = absl::GetFlag(FLAGS_max_connection_age);
+  c.submit_idle_seconds = absl::GetFlag(FLAGS_submit_idle);
   c.job_threads = absl::GetFlag(FLAGS_job_threads);
   c.max_input_bytes = absl::GetFlag(FLAGS_max_input_mb) << 20;
+  c.max_decoded_bytes = absl::GetFlag(FLAGS_max_decoded_mb) < 0 ? c.max_input_bytes
+                                                                 : absl::GetFlag(FLAGS_max_decoded_mb) << 20;
   c.tls_cert_file = absl::GetFlag(FLAGS_tls_cert);
   c.tls_key_file = absl::GetFlag(FLAGS_tls_key);
   c.tokens_file = absl::GetFlag(FLAGS_tokens);

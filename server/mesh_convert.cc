@@ -171,10 +171,14 @@ absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
     if (ro.format == MeshFormat::kAuto && FormatFromPath(name) == MeshFormat::kAuto)
       return absl::InvalidArgumentError(absl::StrCat(
           "cannot tell the format of '", name, "': set header.format or a file_name with a known extension"));
+    ro.max_decoded_bytes = max_decoded_bytes_;
     ReadReport rep;
     auto m = ReadMeshFromBytes(file_data_, name, ro, &rep);
     std::string().swap(file_data_);
-    if (!m.ok()) return absl::InvalidArgumentError(m.status().message());
+    if (!m.ok()) {
+      if (absl::IsResourceExhausted(m.status())) return m.status();
+      return absl::InvalidArgumentError(m.status().message());
+    }
     *format_name = FormatName(rep.format);
     if (m->tets.empty()) return absl::InvalidArgumentError(absl::StrCat(name, ": no tetrahedra"));
     return m;

@@ -30,7 +30,9 @@ void StepReportToProto(const StepReport& r, v1::StepEvent* out);
 // Collects the chunks of a submit and turns them into a checked mesh.
 class MeshAssembler {
  public:
-  explicit MeshAssembler(int64_t max_bytes) : max_bytes_(max_bytes) {}
+  // `max_decoded_bytes`: what a file's compressed or encoded parts may decode to (<= 0: no limit).
+  explicit MeshAssembler(int64_t max_bytes, int64_t max_decoded_bytes = 0)
+      : max_bytes_(max_bytes), max_decoded_bytes_(max_decoded_bytes) {}
   // RESOURCE_EXHAUSTED once more than max_bytes were received.
   absl::Status Add(const v1::MeshChunk& chunk);
   int64_t bytes() const { return bytes_; }
@@ -40,6 +42,7 @@ class MeshAssembler {
 
  private:
   int64_t max_bytes_;
+  int64_t max_decoded_bytes_;
   int64_t bytes_ = 0;
   std::vector<double> coordinates_;
   std::vector<int32_t> tet_vertices_, tet_labels_, triangle_vertices_, triangle_labels_;

@@ -9,6 +9,7 @@
 #include "server/http_server.h"
 #include "server/sqlite_job_store.h"
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/resource_quota.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
@@ -65,12 +66,34 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
   if (absl::Status st = s->jobs_->Start(); !st.ok()) return st;
   ServiceLimits limits;
   limits.max_input_bytes = config.max_input_bytes;
+  limits.max_decoded_bytes = config.max_decoded_bytes;
+  limits.submit_idle = absl::Seconds(config.submit_idle_seconds);
   s->service_ = std::make_unique<TetflowService>(s->jobs_.get(), &s->auth_, limits);
 
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(config.listen, creds, &s->port_);
+  // One careless or hostile client must not take every thread, stream or connection.
+  grpc::ResourceQuota quota("tetflow-server");
+  if (config.max_threads > 0) quota.SetMaxThreads(config.max_threads);
+  builder.SetResourceQuota(quota);
+  if (config.max_concurrent_streams > 0)
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, config.max_concurrent_streams);
+  if (config.keepalive_seconds > 0) {
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, config.keepalive_seconds * 1000);
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, config.keepalive_timeout_seconds * 1000);
+    builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  }
+  // Clients' pings: at most one per 10 s without data, else the connection is dropped.
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 3);
+  if (config.max_connection_idle_seconds > 0)
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS, config.max_connection_idle_seconds * 1000);
+  if (config.max_connection_age_seconds > 0) {
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_MS, config.max_connection_age_seconds * 1000);
+    builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_AGE_GRACE_MS, 60 * 1000);
+  }
   builder.RegisterService(s->service_.get());
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>> interceptors;
   interceptors.push_back(s->metrics_->GrpcInterceptorFactory());
@@ -94,6 +117,22 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
       return http.status();
     }
     s->http_ = *std::move(http);
+  }
+  {
+    // Tokens and meshes in clear text to anyone on the network: say so loudly.
+    const std::string host = config.listen.substr(0, config.listen.rfind(':'));
+    const bool loopback = host == "127.0.0.1" || host == "localhost" || host == "[::1]" ||
+                          host == "::1" || absl::StartsWith(host, "127.") || absl::StartsWith(host, "unix:");
+    const bool tls = !config.tls_cert_file.empty();
+    if (!loopback && (!s->auth_.enabled() || !tls))
+      std::fprintf(stderr,
+                   "tetflow-server: WARNING: listening on %s (beyond loopback) %s: %s\n",
+                   config.listen.c_str(),
+                   !s->auth_.enabled() && !tls ? "without --tokens and without TLS"
+                   : !s->auth_.enabled()       ? "without --tokens"
+                                               : "without TLS",
+                   !s->auth_.enabled() ? "anyone who can reach the port can submit, read and delete jobs"
+                                       : "bearer tokens and meshes cross the network in clear text");
   }
   auto* health = s->server_->GetHealthCheckService();
   health->SetServingStatus("", true);

@@ -22,6 +22,7 @@ struct ServerConfig {
   std::string data_dir;                    // required: the store lives here
   JobManagerOptions jobs;
   int64_t max_input_bytes = int64_t(4) << 30;
+  int64_t max_decoded_bytes = int64_t(4) << 30;  // what a file's gzip/zlib/base64 may decode to
   std::string tls_cert_file, tls_key_file;  // both or neither
   std::string tokens_file;                  // empty = no authentication
   int job_threads = 0;  // engine threads for a job that does not set option "threads" (0 = engine default)
@@ -29,6 +30,14 @@ struct ServerConfig {
   // HOST:PORT of the HTTP side (dashboard page, /api JSON and event streams, /metrics);
   // empty = off. Port 0 picks one. Same tokens as gRPC; TLS with the same certificate.
   std::string http_listen;
+  // gRPC resource limits (0 = gRPC's default / none).
+  int max_threads = 256;              // ResourceQuota: threads serving calls, all kinds
+  int max_concurrent_streams = 64;    // per connection
+  int keepalive_seconds = 60;         // server pings an idle connection this often...
+  int keepalive_timeout_seconds = 20; // ...and drops it when the ping is not answered
+  int max_connection_idle_seconds = 1800;  // a connection with no call for this long is closed
+  int max_connection_age_seconds = 0;      // connections are recycled after this (0 = never)
+  int submit_idle_seconds = 60;       // a submit whose next message takes longer is cancelled
 };
 
 class TetflowServer {

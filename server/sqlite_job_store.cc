@@ -2,6 +2,8 @@
 
 #include <fcntl.h>
 #include <sqlite3.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -10,6 +12,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -53,9 +56,11 @@ class Stmt {
   int rc_;
 };
 
+// Columns owner_col, data_col and data_col + 1 (the fingerprint).
 absl::StatusOr<StoredJob> RowToJob(Stmt& st, int owner_col, int data_col) {
   StoredJob j;
   j.owner = st.ColText(owner_col);
+  j.fingerprint = st.ColText(data_col + 1);
   const std::string data = st.ColBlob(data_col);
   if (!j.job.ParseFromString(data)) return absl::DataLossError("job store: unreadable job record");
   return j;
@@ -83,15 +88,41 @@ absl::StatusOr<std::unique_ptr<SqliteJobStore>> SqliteJobStore::Open(const std::
   std::error_code ec;
   fs::create_directories(fs::path(dir) / "blobs", ec);
   if (ec) return absl::InternalError(absl::StrCat(dir, ": cannot create data directory: ", ec.message()));
+  // Meshes and job records are the tenants' data: owner-only.
+  ::chmod(dir.c_str(), 0700);
+  ::chmod((fs::path(dir) / "blobs").c_str(), 0700);
+  const std::string lock_path = (fs::path(dir) / "lock").string();
+  const int lock_fd = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (lock_fd < 0)
+    return absl::InternalError(absl::StrCat(lock_path, ": cannot open: ", std::strerror(errno)));
+  if (::flock(lock_fd, LOCK_EX | LOCK_NB) != 0) {
+    char pid[32] = {0};
+    const ssize_t n = ::pread(lock_fd, pid, sizeof(pid) - 1, 0);
+    ::close(lock_fd);
+    return absl::FailedPreconditionError(absl::StrCat(
+        dir, ": the data directory is in use by another tetflow-server",
+        n > 0 ? absl::StrCat(" (pid ", absl::StripAsciiWhitespace(absl::string_view(pid, size_t(n))), ")") : "",
+        "; two servers on one directory would run each other's jobs: stop it or use another --data"));
+  }
+  {
+    const std::string pid = absl::StrCat(::getpid(), "\n");
+    if (::ftruncate(lock_fd, 0) != 0 || ::pwrite(lock_fd, pid.data(), pid.size(), 0) < 0) {
+      // The pid is only for the message above; the lock is what matters.
+    }
+  }
   const std::string path = (fs::path(dir) / "jobs.db").string();
+  // Created 0600 before SQLite opens it (its -wal and -shm files take the same mode).
+  if (const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600); fd >= 0) ::close(fd);
+  ::chmod(path.c_str(), 0600);
   sqlite3* db = nullptr;
   if (sqlite3_open_v2(path.c_str(), &db, SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE | SQLITE_OPEN_NOMUTEX,
                       nullptr) != SQLITE_OK) {
     std::string msg = db ? sqlite3_errmsg(db) : "out of memory";
     sqlite3_close(db);
+    ::close(lock_fd);
     return absl::InternalError(absl::StrCat(path, ": cannot open: ", msg));
   }
-  std::unique_ptr<SqliteJobStore> s(new SqliteJobStore(dir, db));
+  std::unique_ptr<SqliteJobStore> s(new SqliteJobStore(dir, db, lock_fd));
   sqlite3_busy_timeout(db, 5000);
   // WAL + synchronous=NORMAL: a committed transaction survives a process crash (kill -9);
   // FULL would also survive power loss at the price of an fsync per event.
@@ -117,10 +148,22 @@ absl::StatusOr<std::unique_ptr<SqliteJobStore>> SqliteJobStore::Open(const std::
        }) {
     if (absl::Status st = s->Exec(sql); !st.ok()) return st;
   }
+  // Stores made before the fingerprint column get it (empty: not compared).
+  {
+    Stmt q(db, "SELECT 1 FROM pragma_table_info('jobs') WHERE name = 'fingerprint'");
+    if (!q.ok()) return q.Error("prepare");
+    if (q.Step() != SQLITE_ROW)
+      if (absl::Status st = s->Exec("ALTER TABLE jobs ADD COLUMN fingerprint TEXT NOT NULL DEFAULT ''");
+          !st.ok())
+        return st;
+  }
   return s;
 }
 
-SqliteJobStore::~SqliteJobStore() { sqlite3_close(db_); }
+SqliteJobStore::~SqliteJobStore() {
+  sqlite3_close(db_);
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // releases the flock
+}
 
 absl::Status SqliteJobStore::Exec(const char* sql) {
   char* err = nullptr;
@@ -136,19 +179,21 @@ absl::StatusOr<StoredJob> SqliteJobStore::CreateJob(const StoredJob& job, bool* 
   std::lock_guard<std::mutex> lock(mu_);
   *created = false;
   if (!job.job.request_id().empty()) {
-    Stmt q(db_, "SELECT owner, data FROM jobs WHERE owner = ?1 AND request_id = ?2");
+    Stmt q(db_, "SELECT owner, data, fingerprint FROM jobs WHERE owner = ?1 AND request_id = ?2");
     if (!q.ok()) return q.Error("prepare");
     q.Text(1, job.owner);
     q.Text(2, job.job.request_id());
     if (q.Step() == SQLITE_ROW) return RowToJob(q, 0, 1);
   }
-  Stmt ins(db_, "INSERT INTO jobs (job_id, owner, request_id, state, data) VALUES (?1,?2,?3,?4,?5)");
+  Stmt ins(db_, "INSERT INTO jobs (job_id, owner, request_id, state, data, fingerprint) "
+                "VALUES (?1,?2,?3,?4,?5,?6)");
   if (!ins.ok()) return ins.Error("prepare");
   ins.Text(1, job.job.job_id());
   ins.Text(2, job.owner);
   ins.Text(3, job.job.request_id());
   ins.Int(4, job.job.state());
   ins.Blob(5, job.job.SerializeAsString());
+  ins.Text(6, job.fingerprint);
   if (ins.Step() != SQLITE_DONE) return ins.Error("insert job");
   *created = true;
   return job;
@@ -156,7 +201,7 @@ absl::StatusOr<StoredJob> SqliteJobStore::CreateJob(const StoredJob& job, bool* 
 
 absl::StatusOr<StoredJob> SqliteJobStore::GetJob(const std::string& job_id) {
   std::lock_guard<std::mutex> lock(mu_);
-  Stmt q(db_, "SELECT owner, data FROM jobs WHERE job_id = ?1");
+  Stmt q(db_, "SELECT owner, data, fingerprint FROM jobs WHERE job_id = ?1");
   if (!q.ok()) return q.Error("prepare");
   q.Text(1, job_id);
   int rc = q.Step();
@@ -168,7 +213,7 @@ absl::StatusOr<StoredJob> SqliteJobStore::GetJob(const std::string& job_id) {
 absl::StatusOr<StoredJob> SqliteJobStore::FindByRequestId(const std::string& owner,
                                                           const std::string& request_id) {
   std::lock_guard<std::mutex> lock(mu_);
-  Stmt q(db_, "SELECT owner, data FROM jobs WHERE owner = ?1 AND request_id = ?2");
+  Stmt q(db_, "SELECT owner, data, fingerprint FROM jobs WHERE owner = ?1 AND request_id = ?2");
   if (!q.ok()) return q.Error("prepare");
   q.Text(1, owner);
   q.Text(2, request_id);
@@ -240,7 +285,7 @@ absl::StatusOr<JobPage> SqliteJobStore::ListJobs(const std::optional<std::string
   int64_t after = 0;
   if (!page_token.empty() && (!absl::SimpleAtoi(page_token, &after) || after < 0))
     return absl::InvalidArgumentError(absl::StrCat("bad page_token '", page_token, "'"));
-  std::string sql = "SELECT seq, owner, data FROM jobs WHERE seq > ?1";
+  std::string sql = "SELECT seq, owner, data, fingerprint FROM jobs WHERE seq > ?1";
   if (owner) sql += " AND owner = ?2";
   if (!states.empty()) {
     std::vector<std::string> s;
@@ -309,24 +354,33 @@ absl::Status SqliteJobStore::PutBlob(const std::string& job_id, const std::strin
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) return absl::InternalError(absl::StrCat(dir.string(), ": ", ec.message()));
+  ::chmod(dir.c_str(), 0700);
   const std::string tmp = *path + ".tmp";
-  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
   if (fd < 0) return absl::InternalError(absl::StrCat(tmp, ": open: ", std::strerror(errno)));
+  // On any failure the temporary is closed and removed: a full disk leaves nothing behind.
+  auto fail = [&](const char* what, int err) {
+    if (fd >= 0) ::close(fd);
+    ::unlink(tmp.c_str());
+    const std::string msg = absl::StrCat("storing ", job_id, "/", name, ": ", what, ": ", std::strerror(err));
+    return err == ENOSPC || err == EDQUOT || err == EFBIG
+               ? absl::ResourceExhaustedError(msg)
+               : absl::InternalError(msg);
+  };
   size_t off = 0;
   while (off < data.size()) {
     ssize_t n = ::write(fd, data.data() + off, data.size() - off);
     if (n < 0) {
       if (errno == EINTR) continue;
-      const std::string msg = std::strerror(errno);
-      ::close(fd);
-      return absl::InternalError(absl::StrCat(tmp, ": write: ", msg));
+      return fail("write", errno);
     }
     off += size_t(n);
   }
-  if (::fsync(fd) != 0 || ::close(fd) != 0)
-    return absl::InternalError(absl::StrCat(tmp, ": fsync/close: ", std::strerror(errno)));
-  if (::rename(tmp.c_str(), path->c_str()) != 0)
-    return absl::InternalError(absl::StrCat(*path, ": rename: ", std::strerror(errno)));
+  if (::fsync(fd) != 0) return fail("fsync", errno);
+  const int rc = ::close(fd);
+  fd = -1;
+  if (rc != 0) return fail("close", errno);
+  if (::rename(tmp.c_str(), path->c_str()) != 0) return fail("rename", errno);
   return FsyncPath(dir.string(), true);
 }
 
@@ -340,6 +394,41 @@ absl::StatusOr<std::string> SqliteJobStore::GetBlob(const std::string& job_id,
   ss << in.rdbuf();
   if (in.bad()) return absl::DataLossError(absl::StrCat(*path, ": read error"));
   return std::move(ss).str();
+}
+
+absl::Status SqliteJobStore::DeleteBlob(const std::string& job_id, const std::string& name) {
+  auto path = BlobPath(job_id, name);
+  if (!path.ok()) return path.status();
+  if (::unlink(path->c_str()) != 0 && errno != ENOENT)
+    return absl::InternalError(absl::StrCat(*path, ": unlink: ", std::strerror(errno)));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TenantUsage> SqliteJobStore::Usage(const std::string& owner) {
+  TenantUsage u;
+  std::vector<std::string> ids;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    Stmt q(db_, "SELECT job_id, state FROM jobs WHERE owner = ?1");
+    if (!q.ok()) return q.Error("prepare");
+    q.Text(1, owner);
+    int rc;
+    while ((rc = q.Step()) == SQLITE_ROW) {
+      ids.push_back(q.ColText(0));
+      const int64_t st = q.ColInt(1);
+      if (st == v1::QUEUED || st == v1::RUNNING) ++u.active;
+    }
+    if (rc != SQLITE_DONE) return q.Error("usage");
+  }
+  u.jobs = int64_t(ids.size());
+  // The meshes' sizes from the files themselves (what the disk holds).
+  for (const std::string& id : ids)
+    for (const char* name : {"input", "result"}) {
+      auto path = BlobPath(id, name);
+      struct stat st;
+      if (path.ok() && ::stat(path->c_str(), &st) == 0) u.bytes += int64_t(st.st_size);
+    }
+  return u;
 }
 
 absl::StatusOr<int> SqliteJobStore::RemoveUnreferencedBlobs() {

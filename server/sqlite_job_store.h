@@ -14,7 +14,9 @@ namespace tetflow::server {
 
 class SqliteJobStore : public JobStore {
  public:
-  // Opens (creating when absent) DIR/jobs.db and DIR/blobs/.
+  // Opens (creating when absent) DIR/jobs.db and DIR/blobs/, owner-only (0700 / 0600), and
+  // takes DIR/lock (flock) for the store's lifetime: a second store on the same directory, in
+  // this process or another, fails with FAILED_PRECONDITION naming the holder's pid.
   static absl::StatusOr<std::unique_ptr<SqliteJobStore>> Open(const std::string& dir);
   ~SqliteJobStore() override;
 
@@ -34,10 +36,13 @@ class SqliteJobStore : public JobStore {
   absl::Status PutBlob(const std::string& job_id, const std::string& name,
                        const std::string& data) override;
   absl::StatusOr<std::string> GetBlob(const std::string& job_id, const std::string& name) override;
+  absl::Status DeleteBlob(const std::string& job_id, const std::string& name) override;
+  absl::StatusOr<TenantUsage> Usage(const std::string& owner) override;
   absl::StatusOr<int> RemoveUnreferencedBlobs() override;
 
  private:
-  SqliteJobStore(std::string dir, sqlite3* db) : dir_(std::move(dir)), db_(db) {}
+  SqliteJobStore(std::string dir, sqlite3* db, int lock_fd)
+      : dir_(std::move(dir)), db_(db), lock_fd_(lock_fd) {}
   absl::Status Exec(const char* sql);
   absl::Status UpdateJobLocked(const StoredJob& job);
   absl::StatusOr<std::string> BlobPath(const std::string& job_id, const std::string& name) const;
@@ -45,6 +50,7 @@ class SqliteJobStore : public JobStore {
   const std::string dir_;
   std::mutex mu_;  // one connection, used by one thread at a time
   sqlite3* db_;
+  int lock_fd_;  // DIR/lock, flocked
 };
 
 }  // namespace tetflow::server

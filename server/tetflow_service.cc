@@ -1,29 +1,70 @@
 #include "server/tetflow_service.h"
 
+#include <sys/random.h>
+#include <zlib.h>
+
+#include <cerrno>
+#include <exception>
+#include <map>
 #include <mutex>
-#include <random>
+#include <optional>
+#include <new>
+#include <stdexcept>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/io/mesh_io.h"
 #include "core/pipeline/options.h"
 #include "server/job_access.h"
+#include "server/field_limits.h"
 #include "server/mesh_convert.h"
 
 namespace tetflow::server {
 namespace {
 
+// 128 bits from the kernel's CSPRNG: ids can be neither predicted nor enumerated.
 std::string NewJobId() {
-  static std::mutex mu;
-  static std::mt19937_64 rng([] {
-    std::random_device rd;
-    return (uint64_t(rd()) << 32) ^ rd() ^ uint64_t(absl::ToUnixNanos(absl::Now()));
-  }());
-  std::lock_guard<std::mutex> lock(mu);
-  return absl::StrFormat("j%016x", rng());
+  uint64_t r[2] = {0, 0};
+  size_t got = 0;
+  while (got < sizeof(r)) {
+    const ssize_t n = ::getrandom(reinterpret_cast<char*>(r) + got, sizeof(r) - got, 0);
+    if (n > 0) got += size_t(n);
+    else if (errno != EINTR) throw std::runtime_error("getrandom failed");
+  }
+  return absl::StrFormat("j%016x%016x", r[0], r[1]);
 }
 
-constexpr int kReplayBatch = 256;
+
+// What identifies a submit: the stored input (CRC-32 and size) and the options, sorted.
+std::string SubmitFingerprint(const std::string& input_blob,
+                              const google::protobuf::Map<std::string, std::string>& options) {
+  std::string o;
+  for (const auto& [k, v] : std::map<std::string, std::string>(options.begin(), options.end()))
+    absl::StrAppend(&o, k.size(), ":", k, "=", v.size(), ":", v, ";");
+  const auto crc = [](const std::string& s) {
+    uLong c = crc32(0L, Z_NULL, 0);
+    for (size_t off = 0; off < s.size(); off += 1u << 30) {
+      const uInt n = uInt(std::min<size_t>(s.size() - off, 1u << 30));
+      c = crc32(c, reinterpret_cast<const Bytef*>(s.data() + off), n);
+    }
+    return c;
+  };
+  return absl::StrFormat("v1:%08x:%d:%08x", crc(input_blob), input_blob.size(), crc(o));
+}
+
+// Runs an RPC's body, turning an exception (out of memory on a hostile mesh, a bug) into a
+// status for that call alone: the server keeps serving the others.
+template <typename F>
+grpc::Status Isolated(const char* rpc, F&& f) {
+  try {
+    return f();
+  } catch (const std::bad_alloc&) {
+    return grpc::Status(grpc::RESOURCE_EXHAUSTED,
+                        absl::StrCat(rpc, ": the server ran out of memory for this request"));
+  } catch (const std::exception& e) {
+    return grpc::Status(grpc::INTERNAL, absl::StrCat(rpc, ": internal error: ", e.what()));
+  }
+}
 
 }  // namespace
 
@@ -40,6 +81,12 @@ absl::StatusOr<StoredJob> TetflowService::Visible(const std::string& owner,
 grpc::Status TetflowService::SubmitJob(grpc::ServerContext* ctx,
                                        grpc::ServerReader<v1::SubmitJobRequest>* reader,
                                        v1::Job* response) {
+  return Isolated("SubmitJob", [&] { return SubmitJobImpl(ctx, reader, response); });
+}
+
+grpc::Status TetflowService::SubmitJobImpl(grpc::ServerContext* ctx,
+                                           grpc::ServerReader<v1::SubmitJobRequest>* reader,
+                                           v1::Job* response) {
   auto owner = auth_->Authenticate(*ctx);
   if (!owner.ok()) return ToGrpc(owner.status());
   v1::SubmitJobRequest msg;
@@ -47,6 +94,7 @@ grpc::Status TetflowService::SubmitJob(grpc::ServerContext* ctx,
   if (!msg.has_header())
     return grpc::Status(grpc::INVALID_ARGUMENT, "the first SubmitJobRequest must carry the header");
   const v1::SubmitHeader header = msg.header();
+  if (absl::Status s = CheckSubmitHeader(header); !s.ok()) return ToGrpc(s);
 
   // Options first: cheap to check, and nothing is read when they are wrong.
   ImproveOptions opts;
@@ -57,29 +105,53 @@ grpc::Status TetflowService::SubmitJob(grpc::ServerContext* ctx,
       header.encoding() != v1::MESH_ENCODING_FILE)
     return grpc::Status(grpc::INVALID_ARGUMENT, absl::StrCat("header.encoding: unknown value ", header.encoding()));
 
-  if (!header.request_id().empty()) {  // a retry: the job exists already
+  // A retry names a job that exists already: it is answered with that job once the mesh is
+  // known to be the same (no queue or size check then); other options are refused at once.
+  std::optional<StoredJob> retry;
+  if (!header.request_id().empty()) {
     auto existing = store_->FindByRequestId(*owner, header.request_id());
     if (existing.ok()) {
-      *response = existing->job;
-      return grpc::Status::OK;
+      if (std::map<std::string, std::string>(existing->job.options().begin(), existing->job.options().end()) !=
+          std::map<std::string, std::string>(header.options().begin(), header.options().end()))
+        return grpc::Status(grpc::ALREADY_EXISTS,
+                            absl::StrCat("request_id '", header.request_id(), "' was already used for job ",
+                                         existing->job.job_id(), " with other options; use a new request_id"));
+      retry = *std::move(existing);
+    } else if (!absl::IsNotFound(existing.status())) {
+      return ToGrpc(existing.status());
     }
-    if (!absl::IsNotFound(existing.status())) return ToGrpc(existing.status());
   }
-  if (absl::Status s = jobs_->CheckAccepting(); !s.ok()) return ToGrpc(s);
+  if (!retry) {
+    if (absl::Status s = jobs_->CheckAccepting(); !s.ok()) return ToGrpc(s);
+    // Before the upload is read: a tenant over quota costs nothing more.
+    if (absl::Status s = jobs_->CheckQuota(*owner, std::max<int64_t>(0, header.expected_bytes())); !s.ok())
+      return ToGrpc(s);
+  }
   if (header.expected_bytes() > limits_.max_input_bytes)
     return grpc::Status(grpc::RESOURCE_EXHAUSTED,
                         absl::StrCat("mesh of ", header.expected_bytes(), " bytes is over the server's limit of ",
                                      limits_.max_input_bytes, " bytes"));
 
-  MeshAssembler assembler(limits_.max_input_bytes);
+  MeshAssembler assembler(limits_.max_input_bytes, limits_.max_decoded_bytes);
   int64_t index = 1;
+  IdleGuard idle(&idle_, ctx, limits_.submit_idle);
   while (reader->Read(&msg)) {
+    idle.Touch();
     if (!msg.has_chunk())
       return grpc::Status(grpc::INVALID_ARGUMENT,
                           absl::StrCat("message ", index, " of the submit stream: only the first may carry a header"));
     if (absl::Status s = assembler.Add(msg.chunk()); !s.ok()) return ToGrpc(s);
     ++index;
+    if (index > limits_.submit_free_messages + assembler.bytes() / 256)
+      return grpc::Status(grpc::RESOURCE_EXHAUSTED,
+                          absl::StrCat("submit stream: ", index, " messages for ", assembler.bytes(),
+                                       " bytes; send chunks of at least 256 bytes (at most ",
+                                       limits_.submit_free_messages, " smaller ones)"));
   }
+  if (idle.Release())
+    return grpc::Status(grpc::DEADLINE_EXCEEDED,
+                        absl::StrCat("submit stream: no message for ", absl::FormatDuration(limits_.submit_idle),
+                                     " (the server's submit idle limit); the submit was cancelled"));
   if (ctx->IsCancelled()) return grpc::Status(grpc::CANCELLED, "client cancelled the submit");
   std::string format;
   auto mesh = assembler.Finish(header, &format);
@@ -94,13 +166,24 @@ grpc::Status TetflowService::SubmitJob(grpc::ServerContext* ctx,
   job.job.set_input_vertices(int64_t(mesh->points.size()));
   job.job.set_input_tets(int64_t(mesh->tets.size()));
   job.job.set_input_format(format);
+  int64_t input_bytes = 0;
   {
     const std::string blob = EncodeMesh(*mesh);
     *mesh = SegmentedMesh();
+    job.fingerprint = SubmitFingerprint(blob, header.options());
+    if (retry) {
+      if (!retry->fingerprint.empty() && retry->fingerprint != job.fingerprint)
+        return grpc::Status(grpc::ALREADY_EXISTS,
+                            absl::StrCat("request_id '", header.request_id(), "' was already used for job ",
+                                         retry->job.job_id(), " with another mesh; use a new request_id"));
+      *response = retry->job;
+      return grpc::Status::OK;
+    }
     if (absl::Status s = store_->PutBlob(job.job.job_id(), "input", blob); !s.ok()) return ToGrpc(s);
+    input_bytes = int64_t(blob.size());
   }
   bool created = false;
-  auto stored = jobs_->Submit(job, &created);
+  auto stored = jobs_->Submit(job, &created, input_bytes);
   if (!stored.ok() || !created) store_->DeleteJob(job.job.job_id()).IgnoreError();  // the orphan input
   if (!stored.ok()) return ToGrpc(stored.status());
   *response = stored->job;
@@ -166,6 +249,12 @@ grpc::Status TetflowService::CancelJob(grpc::ServerContext* ctx, const v1::Cance
 
 grpc::Status TetflowService::FetchResult(grpc::ServerContext* ctx, const v1::FetchResultRequest* req,
                                          grpc::ServerWriter<v1::FetchResultResponse>* writer) {
+  return Isolated("FetchResult", [&] { return FetchResultImpl(ctx, req, writer); });
+}
+
+grpc::Status TetflowService::FetchResultImpl(grpc::ServerContext* ctx,
+                                             const v1::FetchResultRequest* req,
+                                             grpc::ServerWriter<v1::FetchResultResponse>* writer) {
   auto owner = auth_->Authenticate(*ctx);
   if (!owner.ok()) return ToGrpc(owner.status());
   auto j = Visible(*owner, req->job_id());
@@ -185,10 +274,12 @@ grpc::Status TetflowService::FetchResult(grpc::ServerContext* ctx, const v1::Fet
       return grpc::Status(grpc::INVALID_ARGUMENT, "format: tetgen (two files) cannot be fetched as one file");
     format = *f;
   }
+  // At most two copies of the result at a time: the stored blob is freed once decoded, the
+  // mesh once written as a file; chunks are cut from the bytes one at a time.
   auto blob = store_->GetBlob(req->job_id(), "result");
   if (!blob.ok()) return ToGrpc(blob.status());
   auto mesh = DecodeMesh(*blob);
-  blob->clear();
+  std::string().swap(*blob);
   if (!mesh.ok()) return ToGrpc(mesh.status());
 
   v1::FetchResultResponse first;
@@ -208,6 +299,7 @@ grpc::Status TetflowService::FetchResult(grpc::ServerContext* ctx, const v1::Fet
     auto b = WriteMeshToBytes(*mesh, format, wo);
     if (!b.ok()) return ToGrpc(b.status());
     bytes = *std::move(b);
+    *mesh = SegmentedMesh();
     h->set_format(FormatName(format));
     h->set_total_bytes(int64_t(bytes.size()));
   }
@@ -215,7 +307,7 @@ grpc::Status TetflowService::FetchResult(grpc::ServerContext* ctx, const v1::Fet
   if (file) {
     for (size_t off = 0; off < bytes.size(); off += chunk) {
       v1::FetchResultResponse r;
-      r.mutable_chunk()->set_file_data(bytes.substr(off, chunk));
+      r.mutable_chunk()->set_file_data(bytes.data() + off, std::min(chunk, bytes.size() - off));
       if (!writer->Write(r)) return grpc::Status(grpc::CANCELLED, "client went away");
     }
     return grpc::Status::OK;

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "server/auth.h"
+#include "server/idle_watchdog.h"
 #include "server/job_manager.h"
 #include "server/job_store.h"
 #include "tetflow/v1/tetflow.grpc.pb.h"
@@ -14,6 +15,12 @@ namespace tetflow::server {
 
 struct ServiceLimits {
   int64_t max_input_bytes = int64_t(4) << 30;
+  int64_t max_decoded_bytes = int64_t(4) << 30;
+  // A submit whose next message does not arrive within this is cancelled (zero: no limit).
+  absl::Duration submit_idle = absl::Seconds(60);
+  // A submit may carry at most this many messages plus one per 256 bytes received (a stream of
+  // empty chunks is refused instead of read forever).
+  int64_t submit_free_messages = 64;
   std::string version = "0.1.0";
 };
 
@@ -46,6 +53,10 @@ class TetflowService final : public v1::Tetflow::Service {
                              v1::ServerInfo* resp) override;
 
  private:
+  grpc::Status SubmitJobImpl(grpc::ServerContext* ctx, grpc::ServerReader<v1::SubmitJobRequest>* reader,
+                             v1::Job* response);
+  grpc::Status FetchResultImpl(grpc::ServerContext* ctx, const v1::FetchResultRequest* req,
+                               grpc::ServerWriter<v1::FetchResultResponse>* writer);
   // The caller's job, or NOT_FOUND (also for another tenant's job).
   absl::StatusOr<StoredJob> Visible(const std::string& owner, const std::string& job_id);
 
@@ -54,6 +65,7 @@ class TetflowService final : public v1::Tetflow::Service {
   const TokenAuth* const auth_;
   const ServiceLimits limits_;
   std::atomic<bool> closing_{false};
+  IdleWatchdog idle_;  // cancels submits that stop sending
 };
 
 // absl::Status -> grpc::Status, same code and message.
