@@ -1,7 +1,9 @@
 #include "server/job_manager.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
+#include <thread>
 #include <exception>
 #include <new>
 
@@ -415,7 +417,7 @@ void JobManager::RunOne(const std::string& job_id) {
   result.clear();
   result.shrink_to_fit();
 
-  std::lock_guard<std::mutex> lock(mu_);
+  std::unique_lock<std::mutex> lock(mu_);
   running_.erase(job_id);
   idle_cv_.notify_all();
   if (stop == Stop::kDelete) {
@@ -428,21 +430,33 @@ void JobManager::RunOne(const std::string& job_id) {
     TrimLabels(j.job.mutable_initial_stats());
   }
   if (work.has_final_stats()) TrimLabels(work.mutable_final_stats());
-  absl::Status s;
+  v1::JobState to = v1::FAILED;
+  std::string reason = "engine error";
+  absl::Status error = status;
   if (status.ok()) {
     if (work.has_final_stats()) *j.job.mutable_final_stats() = work.final_stats();
-    s = TransitionLocked(j, v1::SUCCEEDED, "finished", absl::OkStatus());
+    to = v1::SUCCEEDED, reason = "finished";
   } else if (stop == Stop::kShutdown) {
-    s = TransitionLocked(j, v1::QUEUED, "server shutdown: re-queued", absl::OkStatus());
+    to = v1::QUEUED, reason = "server shutdown: re-queued", error = absl::OkStatus();
   } else if (stop == Stop::kCancel) {
-    s = TransitionLocked(j, v1::CANCELLED, "cancelled while running",
-                         absl::CancelledError("cancelled by client"));
+    to = v1::CANCELLED, reason = "cancelled while running", error = absl::CancelledError("cancelled by client");
   } else if (stop == Stop::kTimeLimit) {
-    s = TransitionLocked(j, v1::FAILED, "time limit",
-                         absl::DeadlineExceededError(absl::StrFormat(
-                             "job time limit of %gs exceeded", options_.time_limit_seconds)));
-  } else {
-    s = TransitionLocked(j, v1::FAILED, "engine error", status);
+    reason = "time limit";
+    error = absl::DeadlineExceededError(
+        absl::StrFormat("job time limit of %gs exceeded", options_.time_limit_seconds));
+  }
+  // The outcome must reach the store, or the job would stay RUNNING for its watchers: a full
+  // disk may free up, so the write is retried for a while (outside the lock) before giving up
+  // (the job is then RUNNING in the store and re-run at the next start).
+  absl::Status s;
+  for (int attempt = 0; attempt < 20; ++attempt) {
+    s = TransitionLocked(j, to, reason, error);
+    if (s.ok() || stopping_) break;
+    std::fprintf(stderr, "tetflow-server: job %s: storing outcome (try %d): %s\n", job_id.c_str(),
+                 attempt + 1, s.ToString().c_str());
+    lock.unlock();
+    std::this_thread::sleep_for(std::chrono::milliseconds(250 * (attempt < 8 ? attempt + 1 : 8)));
+    lock.lock();
   }
   if (!s.ok())
     std::fprintf(stderr, "tetflow-server: job %s: storing outcome: %s\n", job_id.c_str(),

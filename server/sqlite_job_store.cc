@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "absl/strings/ascii.h"
+#include "absl/strings/escaping.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -282,9 +283,26 @@ absl::StatusOr<std::vector<v1::JobEvent>> SqliteJobStore::ReadEvents(const std::
 absl::StatusOr<JobPage> SqliteJobStore::ListJobs(const std::optional<std::string>& owner,
                                                  const std::vector<v1::JobState>& states,
                                                  const std::string& page_token, int page_size) {
+  // A page token names the last job of the previous page (web-safe base64 of its id), not a
+  // row number: it says nothing about other tenants' jobs and only resumes the caller's list.
   int64_t after = 0;
-  if (!page_token.empty() && (!absl::SimpleAtoi(page_token, &after) || after < 0))
-    return absl::InvalidArgumentError(absl::StrCat("bad page_token '", page_token, "'"));
+  if (!page_token.empty()) {
+    std::string last_id;
+    const auto bad = [&] {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "bad or expired page_token '", page_token.substr(0, 64), "' (list again from the start)"));
+    };
+    if (page_token.size() > 256 || !absl::WebSafeBase64Unescape(page_token, &last_id) || !SafeName(last_id))
+      return bad();
+    std::lock_guard<std::mutex> lock(mu_);
+    Stmt q(db_, owner ? "SELECT seq FROM jobs WHERE job_id = ?1 AND owner = ?2"
+                      : "SELECT seq FROM jobs WHERE job_id = ?1");
+    if (!q.ok()) return q.Error("prepare");
+    q.Text(1, last_id);
+    if (owner) q.Text(2, *owner);
+    if (q.Step() != SQLITE_ROW) return bad();
+    after = q.ColInt(0);
+  }
   std::string sql = "SELECT seq, owner, data, fingerprint FROM jobs WHERE seq > ?1";
   if (owner) sql += " AND owner = ?2";
   if (!states.empty()) {
@@ -300,14 +318,12 @@ absl::StatusOr<JobPage> SqliteJobStore::ListJobs(const std::optional<std::string
   if (owner) q.Text(2, *owner);
   q.Int(3, page_size + 1);
   JobPage page;
-  int64_t last = 0;
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) {
     if (int(page.jobs.size()) == page_size) {
-      page.next_page_token = absl::StrCat(last);
+      page.next_page_token = absl::WebSafeBase64Escape(page.jobs.back().job.job_id());
       break;
     }
-    last = q.ColInt(0);
     auto j = RowToJob(q, 1, 2);
     if (!j.ok()) return j.status();
     page.jobs.push_back(*std::move(j));

@@ -8,6 +8,7 @@
 
 #include <gtest/gtest.h>
 
+#include "absl/strings/numbers.h"
 #include "server/job_manager.h"
 #include "server/sqlite_job_store.h"
 #include "support/test_support.h"
@@ -189,6 +190,29 @@ TEST(JobManagerHardening, PerTenantQuotasAreResourceExhaustedNamingTheQuota) {
   EXPECT_NE(big.status().message().find("quota of 1000 stored bytes"), std::string::npos) << big.status();
   EXPECT_TRUE(mgr.Submit(OwnedJob("b2", "bob"), &created, 300).ok());
   mgr.Shutdown(absl::ZeroDuration());
+}
+
+
+TEST(JobStoreHardening, PageTokensAreOpaqueAndOnlyResumeTheirTenantsList) {
+  auto store = *SqliteJobStore::Open(testing::TempDir());
+  bool created;
+  for (const char* id : {"a1", "b1", "a2", "b2", "a3"})
+    ASSERT_TRUE(store->CreateJob(OwnedJob(id, id[0] == 'a' ? "alice" : "bob"), &created).ok());
+  std::vector<std::string> seen;
+  std::string token;
+  do {
+    auto page = store->ListJobs(std::string("alice"), {}, token, 1);
+    ASSERT_TRUE(page.ok()) << page.status();
+    for (const StoredJob& j : page->jobs) seen.push_back(j.job.job_id());
+    token = page->next_page_token;
+    int64_t n;
+    EXPECT_FALSE(absl::SimpleAtoi(token, &n)) << "a row number: " << token;
+    if (!token.empty()) {
+      // Bob cannot resume (or learn anything from) Alice's list.
+      EXPECT_TRUE(absl::IsInvalidArgument(store->ListJobs(std::string("bob"), {}, token, 1).status()));
+    }
+  } while (!token.empty());
+  EXPECT_EQ(seen, (std::vector<std::string>{"a1", "a2", "a3"}));
 }
 
 }  // namespace

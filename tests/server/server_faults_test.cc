@@ -189,11 +189,10 @@ TEST(ServerFaults, AClientThatStopsSendingOrNeverReadsDoesNotHoldTheServer) {
   v1::SubmitJobRequest h;
   h.mutable_header()->set_encoding(v1::MESH_ENCODING_ARRAYS);
   ASSERT_TRUE(writer->Write(h));
-  const auto t0 = std::chrono::steady_clock::now();
-  grpc::Status st = writer->Finish();  // without WritesDone: the server must give up
-  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  EXPECT_FALSE(st.ok());
-  EXPECT_LT(waited, 10.0);
+  // Without WritesDone: the server gives up after --submit_idle (CANCELLED here), long before
+  // this client's own 30 s deadline (DEADLINE_EXCEEDED) would end the call.
+  grpc::Status st = writer->Finish();
+  EXPECT_EQ(st.error_code(), grpc::CANCELLED) << st.error_message();
   // A submit of empty chunks is refused after a bounded number of messages.
   {
     auto c2 = Ctx("", 30);
@@ -224,13 +223,11 @@ TEST(ServerFaults, AClientThatStopsSendingOrNeverReadsDoesNotHoldTheServer) {
     r.set_chunk_bytes(16 << 10);
     readers.push_back(stub->FetchResult(ctxs.back().get(), r));
   }
-  // Others are served meanwhile.
-  const auto t1 = std::chrono::steady_clock::now();
+  // Others are served meanwhile (each call below has a deadline: a held server fails them).
   EXPECT_EQ(Get(*stub, j.job_id()).state(), v1::SUCCEEDED);
   v1::Job k;
   ASSERT_TRUE(testing::SubmitMesh(*stub, testing::CubeGrid(2), a, &k).ok());
   EXPECT_EQ(testing::WaitTerminal(*stub, k.job_id(), 60).state(), v1::SUCCEEDED);
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 30.0);
   for (auto& c : ctxs) c->TryCancel();
   for (auto& r : readers) r->Finish();
   readers.clear();
