@@ -455,8 +455,10 @@ absl::StatusOr<UntangleResult> Untangler::Run(
   if (on_stage) on_stage(result.stages.back());
   // First, interface vertices of inverted tets that left their class (a surface vertex pushed
   // off its patch, a curve vertex off its curve) are put back on it: onto the surface fitted
-  // through their patch neighbours / the segment between their curve neighbours, unless that
-  // inverts more tets around them (then the interface stage below puts them back).
+  // through their patch neighbours / the segment between their curve neighbours, where that
+  // lowers the number of inverted tets around them (elsewhere the interface stage below works
+  // on them; a vertex of a small, strongly curved patch that the fit does not follow is not
+  // moved for nothing).
   // Moving interior vertices around a pushed interface vertex instead would untangle too, but
   // leave the spike in the interface and the labels' volumes changed.
   {
@@ -494,7 +496,7 @@ absl::StatusOr<UntangleResult> Untangler::Run(
           }
           return n;
         };
-        if (count_bad(p) > count_bad(x)) continue;
+        if (count_bad(p) >= count_bad(x)) continue;
         mesh_.points[v] = p;
         moved_[v] = 1;
         moved_now.push_back(v);
