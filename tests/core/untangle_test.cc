@@ -256,9 +256,9 @@ TEST(Tangle, UntanglesPushedVerticesOfTheCorpusMesh) {
                  Case{20, VertexClass::kInterior}})
     ExpectUntangles(*read, c, 29 + c.k, /*compare_improve=*/c.k == 5);
   // Pushed off curved interfaces, a vertex is put back on the quadric fitted through its patch
-  // neighbours, not exactly where it was: labels of 58-75 h^3 next to it keep their volume to
-  // 3.0e-3 / 5.9e-3 (K = 5 / 20; 2.8e-3 / 6.9e-3 before the fit-shift of SetUpConstraint), not
-  // 2e-3. Bounded here at 1e-2; on the generated mesh's flat interface it is 2e-3 (above).
+  // neighbours, not exactly where it was: the labels next to it keep their volume to 2.4e-3 /
+  // 6.2e-3 (K = 5 / 20), not 2e-3. Bounded here at 1e-2; on the generated mesh's flat interface
+  // it is 2e-3 (above).
   ExpectUntangles(*read, Case{5, VertexClass::kSurface}, 34, /*compare_improve=*/true, 1e-2);
   ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 49, /*compare_improve=*/false, 1e-2);
 }
