@@ -174,16 +174,9 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
   }
   m.RemoveLastVertex();
   if (q == kRefused) return false;
-  c->op = VertexOp::kCavityInsertion;
-  c->min_q = q;
   c->old_tets = best_cav;
-  c->vertex = nv;
-  c->point = pos;
-  c->cls = on_interface ? VertexClass::kSurface : VertexClass::kInterior;
-  c->parent = parent;
-  c->target = -1;
-  c->split_a = c->split_b = -1;
-  c->volume_delta.clear();
+  c->SetInsertion(VertexOp::kCavityInsertion, q, nv, pos,
+                  on_interface ? VertexClass::kSurface : VertexClass::kInterior, parent);
   return true;
 }
 

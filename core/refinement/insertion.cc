@@ -114,15 +114,7 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
   }
   m.RemoveLastVertex();
   if (q == kRefused) return false;
-  c->op = VertexOp::kEdgeSplit;
-  c->min_q = q;
-  c->vertex = nv;
-  c->point = pos;
-  c->cls = nc;
-  c->parent = parent;
-  c->target = -1;
-  c->split_a = a, c->split_b = b;
-  c->volume_delta.clear();
+  c->SetInsertion(VertexOp::kEdgeSplit, q, nv, pos, nc, parent, a, b);
   return true;
 }
 
@@ -173,15 +165,8 @@ bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int fa
   }
   m.RemoveLastVertex();
   if (q == kRefused) return false;
-  c->op = VertexOp::kFaceSplit;
-  c->min_q = q;
-  c->vertex = nv;
-  c->point = pos;
-  c->cls = interior ? VertexClass::kInterior : VertexClass::kSurface;
-  c->parent = parent;
-  c->target = -1;
-  c->split_a = c->split_b = -1;
-  c->volume_delta.clear();
+  c->SetInsertion(VertexOp::kFaceSplit, q, nv, pos,
+                  interior ? VertexClass::kInterior : VertexClass::kSurface, parent);
   return true;
 }
 

@@ -47,6 +47,14 @@ struct VertexCandidate {
   int32_t split_a = -1, split_b = -1;  // the split edge (curve edges are renamed)
   // Per-label volume change (contractions on interfaces; splits change none).
   std::vector<std::pair<int32_t, double>> volume_delta;
+
+  // Records an insertion of vertex nv at `pos` (the tets are already in old_tets / new_tets).
+  void SetInsertion(VertexOp o, double q, int32_t nv, const Vec3& pos, VertexClass c,
+                    int32_t parent_vertex, int32_t a = -1, int32_t b = -1) {
+    op = o, min_q = q, vertex = nv, point = pos, cls = c, parent = parent_vertex;
+    target = -1, split_a = a, split_b = b;
+    volume_delta.clear();
+  }
 };
 
 // Whether the interface around a contraction stays close to the input: the new interface

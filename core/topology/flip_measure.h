@@ -34,34 +34,47 @@ inline double DihedralAngleScore(double theta) {
   return s / kRegularDihedralSin;
 }
 
+// The four unit face normals of tet (a, b, c, d) (face i opposite vertex i, one winding) and
+// the face pairs of its smallest and largest dihedral angles: the edge opposite faces (k, l)
+// has interior angle pi - angle(n_k, n_l), cos = -n_k . n_l (smallest angle: largest cosine).
+// False when a face has zero area.
+struct ExtremeDihedrals {
+  Vec3 n[4];
+  double cmax = -2, cmin = 2;  // cosines of the smallest and the largest angle
+  int kmax = 0, lmax = 1, kmin = 0, lmin = 1;
+};
+inline bool FindExtremeDihedrals(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d,
+                                 ExtremeDihedrals* x) {
+  const Vec3* p[4] = {&a, &b, &c, &d};
+  for (int i = 0; i < 4; ++i) {
+    const auto& f = kTetFaces[i];
+    const Vec3 v = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
+    const double len = v.norm();
+    if (!(len > 0)) return false;
+    x->n[i] = v / len;
+  }
+  for (int k = 0; k < 4; ++k)
+    for (int l = k + 1; l < 4; ++l) {
+      const double cs = -x->n[k].dot(x->n[l]);
+      if (cs > x->cmax) x->cmax = cs, x->kmax = k, x->lmax = l;
+      if (cs < x->cmin) x->cmin = cs, x->kmin = k, x->lmin = l;
+    }
+  return true;
+}
+
 // min(S, cap) of the tet (a, b, c, d), any orientation (S = 0 when a face has zero area). The
 // cap lets the obtuse angle's trigonometry be skipped when a cheap lower bound of its score,
 // sin(theta) - (warp - 1) (pi / 2) |cos(theta)| (|cos(k phi) - cos(phi)| <= (k - 1) phi and
 // phi <= (pi / 2) sin(phi) for phi = theta - 90 deg), is already no lower than the minimum.
 inline double DihedralScore(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d,
                             double cap = 2.0) {
-  const Vec3* p[4] = {&a, &b, &c, &d};
-  Vec3 n[4];  // unit normals of the faces opposite each vertex, one winding (all in or all out)
-  for (int i = 0; i < 4; ++i) {
-    const auto& f = kTetFaces[i];
-    const Vec3 v = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
-    const double len = v.norm();
-    if (!(len > 0)) return 0.0;
-    n[i] = v / len;
-  }
-  // The edge opposite the pair of faces (k, l) has interior angle pi - angle(n_k, n_l):
-  // cos = -n_k . n_l. Smallest angle: largest cosine; largest angle: smallest cosine.
-  double cmax = -2, cmin = 2;
-  int kmax = 0, lmax = 1, kmin = 0, lmin = 1;
-  for (int k = 0; k < 4; ++k)
-    for (int l = k + 1; l < 4; ++l) {
-      const double c = -n[k].dot(n[l]);
-      if (c > cmax) cmax = c, kmax = k, lmax = l;
-      if (c < cmin) cmin = c, kmin = k, lmin = l;
-    }
+  ExtremeDihedrals x;
+  if (!FindExtremeDihedrals(a, b, c, d, &x)) return 0.0;
+  const Vec3* n = x.n;
+  const double cmin = x.cmin;
   const double low = std::min(cap * kRegularDihedralSin,
-                              n[kmax].cross(n[lmax]).norm());  // sin of the smallest angle
-  const double sin_large = n[kmin].cross(n[lmin]).norm();
+                              n[x.kmax].cross(n[x.lmax]).norm());  // sin of the smallest angle
+  const double sin_large = n[x.kmin].cross(n[x.lmin]).norm();
   double s_large;
   if (cmin >= 0) {
     s_large = sin_large;  // largest angle <= 90 deg
@@ -85,25 +98,10 @@ inline constexpr double kSinTargetMin = 0.42261826174069944;  // sin(25 deg)
 inline constexpr double kSinTargetMax = 0.64278760968653925;  // sin(140 deg)
 inline double TargetsMeasure(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d,
                              double q) {
-  const Vec3* p[4] = {&a, &b, &c, &d};
-  Vec3 n[4];
-  for (int i = 0; i < 4; ++i) {
-    const auto& f = kTetFaces[i];
-    const Vec3 v = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
-    const double len = v.norm();
-    if (!(len > 0)) return 0.0;
-    n[i] = v / len;
-  }
-  double cmax = -2, cmin = 2;  // cosines of the smallest and largest dihedral angles
-  int kmax = 0, lmax = 1, kmin = 0, lmin = 1;
-  for (int k = 0; k < 4; ++k)
-    for (int l = k + 1; l < 4; ++l) {
-      const double cs = -n[k].dot(n[l]);
-      if (cs > cmax) cmax = cs, kmax = k, lmax = l;
-      if (cs < cmin) cmin = cs, kmin = k, lmin = l;
-    }
-  const double t_min = n[kmax].cross(n[lmax]).norm() / kSinTargetMin;
-  const double t_max = (cmin >= 0 ? 1.0 : n[kmin].cross(n[lmin]).norm()) / kSinTargetMax;
+  ExtremeDihedrals x;
+  if (!FindExtremeDihedrals(a, b, c, d, &x)) return 0.0;
+  const double t_min = x.n[x.kmax].cross(x.n[x.lmax]).norm() / kSinTargetMin;
+  const double t_max = (x.cmin >= 0 ? 1.0 : x.n[x.kmin].cross(x.n[x.lmin]).norm()) / kSinTargetMax;
   return std::min({q / kTargetQ, t_min, t_max});
 }
 
