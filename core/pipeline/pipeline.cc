@@ -208,11 +208,12 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   // Staircase input (a labeled voxel grid split into tets) gets patch fairing even when it is off.
   StepOutcome input_outcome;
   bool patch_fairing = options.patch_fairing;
+  bool staircase = false;
   if (!surface_only) {
     const StaircaseMeasure stair = MeasureStaircase(mesh.points, ctx.iface);
     input_outcome.counters["interface_patch_edges"] = stair.patch_edges;
     input_outcome.counters["interface_folded_edges"] = stair.folded_edges;
-    const bool staircase = options.staircase_detection && stair.fraction() >= kStaircaseFraction;
+    staircase = options.staircase_detection && stair.fraction() >= kStaircaseFraction;
     input_outcome.counters["staircase_input"] = staircase;
     patch_fairing = patch_fairing || staircase;
   }
@@ -250,9 +251,14 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   double prev_qmin = stats.q_min;
   int64_t prev_bad = stats.q_bins[0];
   bool ok = true;
+  // Aggressive mode fairs curves only on staircase input: on smooth mesher output the flow
+  // narrows the material wedges at curves (gmsh_multi_small: smallest wedge 25.5 -> 24.3 deg),
+  // and the wedge bounds the min dihedral that aggressive mode reaches for.
+  const bool aggressive = options.mode == "aggressive" && !surface_only && options.topology;
+  const bool curve_fairing = options.curve_fairing && (!aggressive || staircase);
   // One round: the geometric steps in the paper's order, then the topology step.
   auto run_round = [&](int it) {
-    if (ok && options.curve_fairing && options.curve_fairing_iterations > 0)
+    if (ok && curve_fairing && options.curve_fairing_iterations > 0)
       ok = run_step("curve_fairing", it, [&] {
         return CurveFairing(ctx, options.curve_fairing_iterations, options.curve_fairing_step);
       });
@@ -336,7 +342,6 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   }
   // Aggressive mode: rounds of vertex insertion and removal with the flips (RefineMesh), each
   // followed by a round of the geometric steps and the topology step on the new mesh.
-  const bool aggressive = options.mode == "aggressive" && !surface_only && options.topology;
   const int64_t max_vertices = int64_t(double(mesh.points.size()) * options.max_vertex_growth);
   InteriorOptions aggressive_io = io;
   aggressive_io.objective = "worst";

@@ -12,8 +12,10 @@ std::vector<PlannedStep> PlannedSchedule(const ImproveOptions& o, bool surface_o
   s.push_back({"input", 0});
   const bool patch_fairing = o.patch_fairing || (!surface_only && staircase_input);
   const bool topology = !surface_only && o.topology && o.topology_passes > 0;
+  const bool aggressive = o.mode == "aggressive" && !surface_only && o.topology;
+  const bool curve_fairing = o.curve_fairing && (!aggressive || staircase_input);
   for (int it = 1; it <= o.outer_iterations; ++it) {
-    if (o.curve_fairing && o.curve_fairing_iterations > 0) s.push_back({"curve_fairing", it});
+    if (curve_fairing && o.curve_fairing_iterations > 0) s.push_back({"curve_fairing", it});
     if (o.curve_regularization && o.curve_regularization_iterations > 0)
       s.push_back({"curve_regularization", it});
     if (patch_fairing && o.patch_fairing_iterations > 0) s.push_back({"patch_fairing", it});
@@ -26,7 +28,7 @@ std::vector<PlannedStep> PlannedSchedule(const ImproveOptions& o, bool surface_o
   int last = o.outer_iterations;
   // Aggressive mode: rounds of refinement, each followed by the max-min step and the volume
   // correction.
-  if (o.mode == "aggressive" && !surface_only && o.topology)
+  if (aggressive)
     for (int r = 1; r <= o.aggressive_rounds; ++r) {
       ++last;
       s.push_back({"refinement", last});
