@@ -207,6 +207,7 @@ absl::Status OrientConsistently(SegmentedMesh& mesh, TetNeighbors& nb, size_t* f
         const int32_t u = nb[t][f];
         if (u == kNoTet) continue;
         const int g = FaceIndexOf(nb, u, t);
+        if (g < 0) continue;  // BuildTetNeighbors' adjacency is symmetric; never taken
         const int8_t want =
             flip[t] ^ int8_t(SameCyclicOrder(FaceOf(tt, f), FaceOf(mesh.tets[u], g)));
         if (flip[u] < 0) {
