@@ -19,20 +19,6 @@ namespace {
 
 using ::testing::HasSubstr;
 
-std::string Gzip(const std::string& raw) {
-  z_stream zs{};
-  EXPECT_EQ(deflateInit2(&zs, 9, Z_DEFLATED, 16 + MAX_WBITS, 9, Z_DEFAULT_STRATEGY), Z_OK);
-  std::string out(deflateBound(&zs, raw.size()), '\0');
-  zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(raw.data()));
-  zs.avail_in = static_cast<uInt>(raw.size());
-  zs.next_out = reinterpret_cast<Bytef*>(out.data());
-  zs.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
-  out.resize(zs.total_out);
-  deflateEnd(&zs);
-  return out;
-}
-
 std::string WriteTemp(const std::string& name, const std::string& bytes) {
   const std::string p = absl::StrCat(::testing::TempDir(), "/", name);
   std::ofstream(p, std::ios::binary) << bytes;
@@ -43,7 +29,7 @@ constexpr int64_t kMiB = 1 << 20;
 
 TEST(DecodeBudget, GzipOfZerosPastTheLimitIsResourceExhaustedNamingTheLimit) {
   // 64 MiB of zeros in about 64 KiB of gzip.
-  const std::string gz = Gzip(std::string(64 * kMiB, '\0'));
+  const std::string gz = testing::Gzip(std::string(64 * kMiB, '\0'));
   ASSERT_LT(gz.size(), 200u << 10);
   const std::string path = WriteTemp("zeros.mesh.gz", gz);
   ReadOptions ro;
@@ -66,13 +52,13 @@ TEST(DecodeBudget, GzipUnderTheLimitReads) {
   ASSERT_TRUE(text.ok());
   ReadOptions ro;
   ro.max_decoded_bytes = static_cast<int64_t>(text->size());  // exactly enough
-  auto m = ReadMesh(WriteTemp("cube.mesh.gz", Gzip(*text)), ro);
+  auto m = ReadMesh(WriteTemp("cube.mesh.gz", testing::Gzip(*text)), ro);
   ASSERT_TRUE(m.ok()) << m.status();
   EXPECT_EQ(m->tets.size(), mesh.tets.size());
-  auto b = ReadMeshFromBytes(Gzip(*text), "cube.mesh.gz", ro);
+  auto b = ReadMeshFromBytes(testing::Gzip(*text), "cube.mesh.gz", ro);
   ASSERT_TRUE(b.ok()) << b.status();
   ro.max_decoded_bytes = static_cast<int64_t>(text->size()) - 1;  // one byte short
-  EXPECT_EQ(ReadMeshFromBytes(Gzip(*text), "cube.mesh.gz", ro).status().code(),
+  EXPECT_EQ(ReadMeshFromBytes(testing::Gzip(*text), "cube.mesh.gz", ro).status().code(),
             absl::StatusCode::kResourceExhausted);
 }
 

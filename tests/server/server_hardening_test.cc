@@ -26,20 +26,6 @@ using testing::SubmitArgs;
 
 const std::map<std::string, std::string> kFast = {{"outer_iterations", "1"}, {"threads", "1"}};
 
-std::string Gzip(const std::string& raw) {
-  z_stream zs{};
-  EXPECT_EQ(deflateInit2(&zs, 9, Z_DEFLATED, 16 + MAX_WBITS, 9, Z_DEFAULT_STRATEGY), Z_OK);
-  std::string out(deflateBound(&zs, raw.size()), '\0');
-  zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(raw.data()));
-  zs.avail_in = static_cast<uInt>(raw.size());
-  zs.next_out = reinterpret_cast<Bytef*>(out.data());
-  zs.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
-  out.resize(zs.total_out);
-  deflateEnd(&zs);
-  return out;
-}
-
 int Mode(const std::string& path) {
   struct stat st;
   if (::stat(path.c_str(), &st) != 0) return -1;
@@ -81,7 +67,7 @@ TEST_F(Hardening, AGzipBombIsResourceExhaustedNamingTheDecodedLimit) {
   ServerConfig c;
   c.max_decoded_bytes = 8 << 20;
   StartServer(c);
-  const std::string bomb = Gzip(std::string(64 << 20, '\0'));  // 64 MiB of zeros, ~64 KiB
+  const std::string bomb = testing::Gzip(std::string(64 << 20, '\0'));  // 64 MiB of zeros, ~64 KiB
   v1::Job j;
   SubmitArgs a = Args();
   a.chunk_bytes = 1 << 20;

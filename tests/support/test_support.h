@@ -12,6 +12,8 @@ std::string DataPath(const std::string& name);
 // Path of a file in ../shared/corpus, or "" when the shared folder is absent. Tests call
 // GTEST_SKIP() with a message naming the missing file in that case (see CORPUS_OR_SKIP).
 std::string CorpusPath(const std::string& name);
+// `raw` gzip-compressed (level 9), as a .gz file holds it.
+std::string Gzip(const std::string& raw);
 // A fresh temporary directory for one test.
 std::string TempDir();
 
