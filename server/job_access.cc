@@ -42,9 +42,9 @@ absl::Status FollowJobEvents(JobManager& jobs, const std::string& job_id, int64_
     }
     if (IsTerminal(now->job.state()) && now->job.last_sequence() <= after) return absl::OkStatus();
     if (now->job.last_sequence() > after) continue;
-    // Woken by the job manager when an event is stored or the job ends or is deleted (the data
-    // directory is locked: no other process writes it); the timeout only runs `poll` (a watcher
-    // gone, a shutdown) and does not read the store.
+    // Woken by the job manager when an event is stored or the job ends or is deleted, also when
+    // that happened since the read above (the data directory is locked: no other process writes
+    // it); the timeout only runs `poll` (a watcher gone, a shutdown) and does not read the store.
     while (!jobs.WaitForEvent(job_id, after, absl::Now() + absl::Milliseconds(500))) {
       if (absl::Status s = poll(); !s.ok()) return s;
     }

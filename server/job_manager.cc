@@ -325,6 +325,13 @@ bool JobManager::WaitForEvent(const std::string& job_id, int64_t after_sequence,
   std::unique_lock<std::mutex> lock(mu_);
   // Terminal (and deleted) jobs leave last_seq_: their disappearance is news as well.
   const bool tracked = last_seq_.count(job_id) > 0;
+  if (!tracked) {
+    // Every job that is neither terminal nor deleted is tracked, so this one ended (or went)
+    // after the caller read the store: that is news, the caller must read again. The short
+    // wait bounds how often a caller whose store still shows the job running re-reads it.
+    event_cv_.wait_until(lock, absl::ToChronoTime(std::min(deadline, absl::Now() + absl::Milliseconds(100))));
+    return true;
+  }
   auto ready = [&] {
     auto it = last_seq_.find(job_id);
     if (it == last_seq_.end()) return tracked;

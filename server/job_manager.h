@@ -83,7 +83,9 @@ class JobManager {
   absl::StatusOr<StoredJob> Cancel(const std::string& job_id);
   // Cancels when needed and removes the job and its data.
   absl::Status Delete(const std::string& job_id);
-  // Blocks until the job has an event with sequence > after_sequence or `deadline` passes. Returns true when there may be new events.
+  // Blocks until the job has an event with sequence > after_sequence or `deadline` passes. Returns
+  // true when there may be new events: also (after at most 100 ms) for a job that is already
+  // terminal or deleted, which a caller that read it from the store as running must read again.
   bool WaitForEvent(const std::string& job_id, int64_t after_sequence, absl::Time deadline);
 
   // Stops accepting and starting jobs; lets running jobs finish for up to `grace`, then

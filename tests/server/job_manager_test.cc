@@ -199,6 +199,20 @@ TEST(JobManager, WaitForEventWakesOnNewEvents) {
   EXPECT_GE(wakeups, 1);
 }
 
+// A watcher that read the job as running from the store, then calls WaitForEvent after the job
+// ended, must be told to read again: a wait for events of a job that has no more would never end
+// (a Python client's wait() hung on a cancelled job so).
+TEST(JobManager, WaitForEventOnAJobThatEndedMeanwhileTellsTheCallerToReadAgain) {
+  Fixture f(FakeRunner(1, 1ms));
+  bool created;
+  ASSERT_TRUE(f.mgr->Submit(NewJob("done"), &created).ok());
+  f.WaitState("done", v1::SUCCEEDED);
+  // As the watcher saw it: the RUNNING event (sequence 2) was the last one.
+  EXPECT_TRUE(f.mgr->WaitForEvent("done", 2, absl::Now() + absl::Seconds(60)));
+  ASSERT_TRUE(f.mgr->Delete("done").ok());
+  EXPECT_TRUE(f.mgr->WaitForEvent("done", 2, absl::Now() + absl::Seconds(60)));
+}
+
 TEST(JobManager, RecoversInterruptedJobsAfterACrash) {
   const std::string dir = testing::TempDir();
   {
