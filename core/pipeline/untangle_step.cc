@@ -70,7 +70,9 @@ absl::Status UntangleStep(SegmentedMesh& mesh, const ImproveOptions& options,
   }
   if (res->cancelled) {
     mesh.points = input;
-    return absl::AbortedError(
+    // Cancelled like any other step (a server job ends CANCELLED); the mesh is the tangled input,
+    // so a caller that keeps a cancelled job's mesh must check it (CountInverted) before writing.
+    return absl::CancelledError(
         "Improve: cancelled while untangling; the mesh is left as it was (tangled), so there is "
         "nothing to write");
   }

@@ -59,6 +59,35 @@ TEST(Tangle, WhatCannotBeUntangledIsNamedAndLeftUnchanged) {
   for (int32_t t : r->left) EXPECT_LT(TetVolume(before, t), 0);
 }
 
+// A cancel that arrives while untangling ends Improve as Cancelled (a server job then ends
+// CANCELLED, not FAILED) and leaves the mesh as it came in.
+TEST(Tangle, CancelWhileUntanglingIsCancelledAndLeavesTheMeshUnchanged) {
+  SegmentedMesh m = TwoLabelGrid();
+  Push(m, 5, VertexClass::kInterior, 22);
+  ASSERT_TRUE(ValidateAndOrient(m, {.allow_tangled = true}, nullptr, nullptr).ok());
+  const SegmentedMesh kept = m;
+  ImproveOptions o;
+  o.untangle = true;
+  o.threads = 1;
+  // Cancelled at once, and cancelled once the first untangle report (the tangle found) is out.
+  for (bool after_first_report : {false, true}) {
+    SCOPED_TRACE(after_first_report ? "cancelled after the first untangle report" : "cancelled at once");
+    m = kept;
+    std::vector<std::string> steps;
+    auto r = Improve(
+        m, o, [&](const StepReport& s) { steps.push_back(s.step); },
+        [&] { return !after_first_report || !steps.empty(); });
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled) << r.status();
+    EXPECT_EQ(m.points, kept.points);
+    EXPECT_EQ(m.tets, kept.tets);
+    if (after_first_report) {
+      ASSERT_FALSE(steps.empty());
+      for (const std::string& s : steps) EXPECT_EQ(s.rfind("untangle", 0), 0u) << s;
+    }
+  }
+}
+
 struct Case {
   int k;
   VertexClass where;

@@ -16,6 +16,7 @@
 #include "client/cpp/cli/cli_io.h"
 #include "client/cpp/cli/command.h"
 #include "client/cpp/cli/progress_bar.h"
+#include "core/mesh/validate.h"
 #include "core/pipeline/options.h"
 #include "core/pipeline/pipeline.h"
 #include "core/pipeline/schedule.h"
@@ -102,6 +103,11 @@ int RunImprove(const std::vector<std::string>& args) {
   if (!result.ok()) {
     std::fprintf(stderr, "tetflow improve: %s\n", std::string(result.status().message()).c_str());
     if (absl::IsCancelled(result.status())) {
+      // Cancelled while untangling: the mesh is the tangled input, not worth writing.
+      if (CountInverted(*mesh, 0).inverted > 0) {
+        std::fprintf(stderr, "tetflow improve: nothing written\n");
+        return kJobCancelled;
+      }
       // The mesh is valid (no inverted tet): keep what was done.
       if (auto s = WriteMeshForCli(*mesh, p.positional[1], p); !s.ok()) return ReportWriteError(s);
       std::fprintf(stderr, "tetflow improve: wrote the partly improved mesh to %s\n", p.positional[1].c_str());
