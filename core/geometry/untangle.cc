@@ -101,6 +101,7 @@ class Untangler {
   // whose patch ring is not flat). Sets the projector used by Constrain.
   bool SetUpConstraint(int32_t v, int stage);
   bool SetUpClassConstraint(int32_t v, int stage);
+  bool SetUpVolumeConstraint(int32_t v);
   Vec3 Constrain(int32_t v, const Vec3& p) const;
   Vec3 ProjectGradient(const Vec3& g) const;
   bool StarPositive(int32_t v, const Vec3& p) const;
@@ -121,8 +122,9 @@ class Untangler {
   std::vector<Vec3> input_;
   std::vector<char> moved_;
   // Current constraint.
-  enum class Kind { kFree, kPlane, kQuadric, kSegment } kind_ = Kind::kFree;
-  Vec3 origin_, axis_;  // plane / quadric: point, unit normal; segment: start, end - start
+  enum class Kind { kFree, kPlane, kQuadric, kSegment, kLine } kind_ = Kind::kFree;
+  // plane / quadric: point, unit normal; segment: start, end - start; line: point, unit direction
+  Vec3 origin_, axis_;
   Vec3 e1_, e2_;        // quadric: the plane's axes
   std::array<double, 6> quadric_{};  // height z(x, y) in units of scale_
   double scale_ = 1;
@@ -135,14 +137,54 @@ bool Untangler::SetUpConstraint(int32_t v, int stage) {
   offset_ = Vec3::Zero();
   if (!SetUpClassConstraint(v, stage)) return false;
   if (kind_ == Kind::kFree) return true;
-  // A vertex not clearly off its class (within 0.15 local edge lengths of the fitted surface or
-  // the chord: about as far as a vertex of a smooth patch lies from them) slides on the fit
-  // shifted through where it is, so that the fit's own error moves no volume; a vertex clearly
-  // off (pushed) is put onto the fit.
+  // A vertex clearly off its class (farther than 0.15 local edge lengths from the fitted surface
+  // or the chord: farther than a vertex of a smooth patch lies from them; pushed) is put onto
+  // the fit. Any other slides where no label's volume changes (SetUpVolumeConstraint): a fit
+  // is only as good as the patch is smooth, and on a small label a slide along it would move
+  // a large part of its volume.
   const Vec3 x = mesh_.points[v];
   const Vec3 q = Constrain(v, x);
-  if ((q - x).norm() <= 0.15 * radius_ / options_.max_interface_move) offset_ = x - q;
+  if ((q - x).norm() <= 0.15 * radius_ / options_.max_interface_move) return SetUpVolumeConstraint(v);
   return true;
+}
+
+// The volume of label L in v's star is linear in v's position x: V_L(x + d) = V_L(x) + g_L . d,
+// g_L = sum over L's tets (v, b, c, d) of (d - b) x (c - b) / 6 (the gradient of
+// det[b - x, c - x, d - x] / 6). Moves with g_L . d = 0 for every label L of the star keep every
+// label's volume exactly: a plane (two labels, or one on the boundary: a patch vertex), a line
+// (a curve vertex), or no move (a corner). The constraint is set up again at every visit, so
+// the vertex follows the interface.
+bool Untangler::SetUpVolumeConstraint(int32_t v) {
+  static constexpr int kOthers[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  std::map<int32_t, Vec3> grad;
+  for (int32_t t : vt_.of(v)) {
+    const Tet& q = mesh_.tets[t];
+    const int i = LocalIndex(q, v);
+    const Vec3 &b = mesh_.points[q[kOthers[i][0]]], &c = mesh_.points[q[kOthers[i][1]]],
+               &d = mesh_.points[q[kOthers[i][2]]];
+    auto [it, fresh] = grad.try_emplace(mesh_.labels[t], Vec3::Zero());
+    it->second += (d - b).cross(c - b) / 6.0;
+  }
+  Eigen::Matrix3d m = Eigen::Matrix3d::Zero();
+  for (const auto& [label, g] : grad) m += g * g.transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(m);
+  const auto ev = es.eigenvalues();  // increasing
+  if (!(ev(2) > 0)) return false;
+  // Rank of the gradients, to 1e-10 of the largest (a rounding-level component is none).
+  const int rank = 1 + (ev(1) > 1e-10 * ev(2)) + (ev(0) > 1e-10 * ev(2));
+  origin_ = mesh_.points[v];
+  offset_ = Vec3::Zero();
+  if (rank == 1) {
+    kind_ = Kind::kPlane;
+    axis_ = es.eigenvectors().col(2).normalized();
+    return true;
+  }
+  if (rank == 2) {
+    kind_ = Kind::kLine;
+    axis_ = es.eigenvectors().col(0).normalized();
+    return true;
+  }
+  return false;
 }
 
 bool Untangler::SetUpClassConstraint(int32_t v, int stage) {
@@ -229,6 +271,7 @@ Vec3 Untangler::Constrain(int32_t v, const Vec3& p) const {
       q = origin_ + s * axis_;
       break;
     }
+    case Kind::kLine: q = origin_ + (p - origin_).dot(axis_) * axis_; break;
   }
   q += offset_;
   const Vec3 d = q - input_[v];
@@ -237,6 +280,7 @@ Vec3 Untangler::Constrain(int32_t v, const Vec3& p) const {
     q = input_[v] + d * (radius_ / len);
     if (kind_ == Kind::kPlane) q -= (q - origin_).dot(axis_) * axis_ - offset_;
     if (kind_ == Kind::kQuadric) q = Lift(q - offset_) + offset_;
+    if (kind_ == Kind::kLine) q = origin_ + (q - origin_).dot(axis_) * axis_;
   }
   return q;
 }
@@ -258,6 +302,7 @@ Vec3 Untangler::ProjectGradient(const Vec3& g) const {
       const Vec3 u = axis_.normalized();
       return g.dot(u) * u;
     }
+    case Kind::kLine: return g.dot(axis_) * axis_;
   }
   return g;
 }
@@ -478,14 +523,22 @@ absl::StatusOr<UntangleResult> Untangler::Run(
           if (role_[w] == Role::kSurface || role_[w] == Role::kCurve) cand.push_back(w);
       std::sort(cand.begin(), cand.end());
       cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
-      std::vector<int32_t> moved_now;
+      // Farthest off first (in local edge lengths): a pushed vertex is in its neighbours'
+      // fits, which make them look off too until it is back.
+      std::vector<std::pair<double, int32_t>> by_offset;
       for (int32_t v : cand) {
         if (!SetUpConstraint(v, 2)) continue;
+        const double ell = local_length(v);
+        if (ell > 0) by_offset.push_back({-(Constrain(v, mesh_.points[v]) - mesh_.points[v]).norm() / ell, v});
+      }
+      std::sort(by_offset.begin(), by_offset.end());
+      std::vector<int32_t> moved_now;
+      for (auto [minus_off, v] : by_offset) {
+        if (!SetUpConstraint(v, 2)) continue;
         const Vec3 x = mesh_.points[v];
-        const Vec3 p = Constrain(v, x);
         // Only a vertex clearly off its class (0.15 local edge lengths: farther than a smooth
         // patch's vertex lies from the surface fitted through its neighbours).
-        if ((p - x).norm() <= 0.15 * local_length(v)) continue;
+        if ((Constrain(v, x) - x).norm() <= 0.15 * local_length(v)) continue;
         auto count_bad = [&](const Vec3& at) {
           int n = 0;
           for (int32_t t : vt_.of(v)) {
@@ -496,9 +549,23 @@ absl::StatusOr<UntangleResult> Untangler::Run(
           }
           return n;
         };
-        if (count_bad(p) >= count_bad(x)) continue;
-        mesh_.points[v] = p;
-        moved_[v] = 1;
+        // A surface vertex: onto the fit, then along it (Escobar's objective on the class, as
+        // in the interface stage): a push is seldom along the normal, and the tangential part
+        // left would keep tets inverted. A curve vertex: onto the chord only (sliding along a
+        // chord leaves a curved curve). Kept where it lowers the inverted tets around v.
+        const char was_moved = moved_[v];
+        const int before = count_bad(x);
+        if (role_[v] == Role::kSurface) {
+          if (!Optimize(v, 2, false)) continue;
+        } else {
+          mesh_.points[v] = Constrain(v, x);
+          moved_[v] = 1;
+        }
+        if (count_bad(mesh_.points[v]) >= before) {
+          mesh_.points[v] = x;
+          moved_[v] = was_moved;
+          continue;
+        }
         moved_now.push_back(v);
       }
       if (moved_now.empty()) break;

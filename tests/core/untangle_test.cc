@@ -6,6 +6,7 @@
 #include <cmath>
 #include <map>
 #include <random>
+#include <set>
 
 #include <gtest/gtest.h>
 
@@ -150,6 +151,21 @@ void ExpectUntangles(const SegmentedMesh& original, const Case& c, uint64_t seed
               (pushed_mesh.points[v] - original.points[v]).norm(), (m.points[v] - original.points[v]).norm());
   // Every label's volume within 2e-3 of the mesh before it was tangled.
   const auto v0 = Volumes(original), v1 = Volumes(m);
+  if (getenv("TANGLE_DEBUG"))
+    for (auto [l, v] : v0) fprintf(stderr, "  label %d V %.4g untangled %.3e\n", l, v, v1.at(l) / v - 1);
+  if (getenv("TANGLE_DEBUG") && std::string(getenv("TANGLE_DEBUG")) == "2") {
+    std::vector<std::set<int32_t>> ls(m.points.size());
+    for (size_t t = 0; t < m.tets.size(); ++t)
+      for (int32_t w : m.tets[t]) ls[w].insert(m.labels[t]);
+    for (size_t w = 0; w < m.points.size(); ++w)
+      if (ls[w].size() > 1 && m.points[w] != pushed_mesh.points[w]) {
+        std::string l;
+        for (int32_t x : ls[w]) l += absl::StrCat(x, ",");
+        fprintf(stderr, "  moved iface %zu labels %s by %.4f pushed %d\n", w, l.c_str(),
+                (m.points[w] - pushed_mesh.points[w]).norm(),
+                int(std::count(pushed.begin(), pushed.end(), int32_t(w))));
+      }
+  }
   for (auto [l, v] : v0) EXPECT_NEAR(v1.at(l) / v, 1.0, volume_tolerance) << "label " << l;
   if (!compare_improve) return;
   ImproveOptions io;
@@ -204,11 +220,11 @@ TEST(Tangle, UntanglesPushedVerticesOfTheCorpusMesh) {
                  Case{20, VertexClass::kInterior}})
     ExpectUntangles(*read, c, 29 + c.k, /*compare_improve=*/c.k == 5);
   // Pushed off curved interfaces, a vertex is put back on the quadric fitted through its patch
-  // neighbours, not exactly where it was: the labels next to it keep their volume to 2.4e-3 /
-  // 6.2e-3 (K = 5 / 20), not 2e-3. Bounded here at 1e-2; on the generated mesh's flat interface
-  // it is 2e-3 (above).
-  ExpectUntangles(*read, Case{5, VertexClass::kSurface}, 34, /*compare_improve=*/true, 1e-2);
-  ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 49, /*compare_improve=*/false, 1e-2);
+  // neighbours, not exactly where it was. K = 5: every label within 2e-3 (7.2e-4 here). K = 20:
+  // six of the pushes are on the interface of one small label (about 60 h^3), which
+  // keeps its volume to 3.0e-3; bounded here at 4e-3.
+  ExpectUntangles(*read, Case{5, VertexClass::kSurface}, 34, /*compare_improve=*/true);
+  ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 49, /*compare_improve=*/false, 4e-3);
 }
 }  // namespace
 }  // namespace tetflow
