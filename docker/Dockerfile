@@ -17,7 +17,7 @@ RUN apt-get update \
       cmake g++ ninja-build pkg-config time \
       libgrpc++-dev libgrpc-dev protobuf-compiler protobuf-compiler-grpc libprotobuf-dev \
       libeigen3-dev libabsl-dev libgtest-dev libgmock-dev \
-      libsqlite3-dev zlib1g-dev nlohmann-json3-dev \
+      libsqlite3-dev zlib1g-dev nlohmann-json3-dev libpq-dev \
       libcpp-httplib-dev prometheus-cpp-dev \
  && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
@@ -49,7 +49,7 @@ ENV DEBIAN_FRONTEND=noninteractive
 RUN apt-get update \
  && apt-get install -y --no-install-recommends \
       libgrpc++1.51 libgrpc29 libprotobuf32 libabsl20220623 libsqlite3-0 zlib1g libgomp1 \
-      libcpp-httplib0.11 libprometheus-cpp-core1.0 \
+      libcpp-httplib0.11 libprometheus-cpp-core1.0 libpq5 \
  && rm -rf /var/lib/apt/lists/* \
  && groupadd --system --gid 10001 tetflow \
  && useradd --system --uid 10001 --gid tetflow --home-dir /var/lib/tetflow --no-create-home \
