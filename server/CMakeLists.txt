@@ -10,6 +10,8 @@ endif()
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 find_package(prometheus-cpp CONFIG REQUIRED)
+# The shared job store: PostgreSQL's C client library (Debian libpq-dev).
+pkg_check_modules(LIBPQ REQUIRED IMPORTED_TARGET libpq)
 set(TETFLOW_HTTP_PAGE ${CMAKE_CURRENT_SOURCE_DIR}/http_page/index.html ${CMAKE_CURRENT_SOURCE_DIR}/http_page/page.js
     ${CMAKE_CURRENT_SOURCE_DIR}/http_page/page.css)
 string(REPLACE ";" "|" TETFLOW_HTTP_PAGE_ARG "${TETFLOW_HTTP_PAGE}")
@@ -32,6 +34,7 @@ add_library(tetflow_server_lib STATIC
   job_manager.cc
   mesh_convert.cc
   server.cc
+  postgres_job_store.cc
   sqlite_job_store.cc
   tetflow_service.cc
   engine_runner.cc)
@@ -40,7 +43,7 @@ target_link_libraries(tetflow_server_lib PUBLIC
   tetflow_core tetflow_proto gRPC::grpc++ gRPC::grpc++_reflection SQLite::SQLite3 prometheus-cpp::core
   absl::status absl::statusor absl::strings absl::time)
 # httplib's configuration macros (TLS, compression) are for http_server.cc alone.
-target_link_libraries(tetflow_server_lib PRIVATE PkgConfig::HTTPLIB)
+target_link_libraries(tetflow_server_lib PRIVATE PkgConfig::HTTPLIB PkgConfig::LIBPQ)
 
 add_executable(tetflow-server main.cc)
 target_link_libraries(tetflow-server PRIVATE tetflow_server_lib absl::flags absl::flags_parse absl::flags_usage)

@@ -6,6 +6,10 @@
 #include <thread>
 #include <exception>
 #include <new>
+#include <random>
+#include <set>
+
+#include <unistd.h>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -65,7 +69,14 @@ bool IsTerminal(v1::JobState s) {
 }
 
 JobManager::JobManager(JobStore* store, JobRunner runner, JobManagerOptions options)
-    : store_(store), runner_(std::move(runner)), options_(options) {}
+    : store_(store), runner_(std::move(runner)), options_(options), shared_(store->shared()) {
+  server_id_ = options_.server_id;
+  if (server_id_.empty()) {
+    char host[256] = {0};
+    if (::gethostname(host, sizeof(host) - 1) != 0) host[0] = 0;
+    server_id_ = absl::StrFormat("%s:%d:%08x", host, int(::getpid()), uint32_t(std::random_device()()));
+  }
+}
 
 JobManager::~JobManager() { Shutdown(absl::ZeroDuration()); }
 
@@ -87,7 +98,9 @@ absl::Status JobManager::AppendLocked(StoredJob& job, v1::JobEvent event) {
     job.job = std::move(before);
     return s;
   }
-  if (IsTerminal(job.job.state())) last_seq_.erase(job.job.job_id());
+  // A shared store's jobs are tracked here only while this server runs them: the others' events
+  // reach watchers through the store (PollStoreForEvent).
+  if (IsTerminal(job.job.state()) || (shared_ && job.job.state() != v1::RUNNING)) last_seq_.erase(job.job.job_id());
   else last_seq_[job.job.job_id()] = seq;
   if (observer_) observer_(job.job, event);
   event_cv_.notify_all();
@@ -146,6 +159,17 @@ absl::Status JobManager::Start() {
   std::unique_lock<std::mutex> lock(mu_);
   if (started_) return absl::FailedPreconditionError("job manager already started");
   started_ = true;
+  if (shared_) {
+    // Other servers may be running the RUNNING jobs: only an expired lease says one is not.
+    for (int i = 0; i < std::max(1, options_.max_running); ++i)
+      workers_.emplace_back([this] { SharedWorker(); });
+    keeper_ = std::thread([this] { LeaseKeeper(); });
+    if (options_.retain > absl::ZeroDuration()) janitor_ = std::thread([this] { Janitor(); });
+    if (options_.log)
+      std::fprintf(stderr, "tetflow-server: shared job store: server id %s, lease %s\n", server_id_.c_str(),
+                   absl::FormatDuration(options_.lease).c_str());
+    return absl::OkStatus();
+  }
   // Recover: jobs left QUEUED or RUNNING by the previous process, in submission order.
   std::string token;
   do {
@@ -153,21 +177,8 @@ absl::Status JobManager::Start() {
     if (!page.ok()) return page.status();
     for (StoredJob& j : page->jobs) {
       if (j.job.state() == v1::RUNNING) {
-        absl::Status s;
-        if (!options_.requeue_interrupted) {
-          s = TransitionLocked(j, v1::FAILED, "interrupted", absl::AbortedError("interrupted"));
-        } else if (options_.max_attempts > 0 && j.job.attempts() >= options_.max_attempts) {
-          s = TransitionLocked(
-              j, v1::FAILED, "interrupted too often",
-              absl::AbortedError(absl::StrFormat(
-                  "interrupted: the server stopped during each of the %d attempts of this job "
-                  "(max_attempts %d); not re-queued",
-                  j.job.attempts(), options_.max_attempts)));
-        } else {
-          s = TransitionLocked(j, v1::QUEUED, "interrupted: re-queued after restart",
-                               absl::OkStatus());
-        }
-        if (!s.ok()) return s;
+        if (absl::Status s = RecoverInterruptedLocked(j, "interrupted: re-queued after restart"); !s.ok())
+          return s;
       }
       if (j.job.state() == v1::QUEUED) {
         last_seq_[j.job.job_id()] = j.job.last_sequence();
@@ -180,6 +191,19 @@ absl::Status JobManager::Start() {
     workers_.emplace_back([this] { Worker(); });
   if (options_.retain > absl::ZeroDuration()) janitor_ = std::thread([this] { Janitor(); });
   return absl::OkStatus();
+}
+
+absl::Status JobManager::RecoverInterruptedLocked(StoredJob& j, const std::string& requeue_reason) {
+  if (!options_.requeue_interrupted)
+    return TransitionLocked(j, v1::FAILED, "interrupted", absl::AbortedError("interrupted"));
+  if (options_.max_attempts > 0 && j.job.attempts() >= options_.max_attempts)
+    return TransitionLocked(
+        j, v1::FAILED, "interrupted too often",
+        absl::AbortedError(absl::StrFormat(
+            "interrupted: the server stopped during each of the %d attempts of this job "
+            "(max_attempts %d); not re-queued",
+            j.job.attempts(), options_.max_attempts)));
+  return TransitionLocked(j, v1::QUEUED, requeue_reason, absl::OkStatus());
 }
 
 absl::Status JobManager::CheckQuota(const std::string& owner, int64_t incoming_bytes) const {
@@ -242,10 +266,10 @@ void JobManager::ExpireOnce() {
 
 absl::Status JobManager::CheckAccepting() const {
   if (stopping_) return absl::UnavailableError("server is shutting down: not accepting jobs");
-  std::lock_guard<std::mutex> lock(mu_);
-  if (int(queue_.size()) >= options_.max_queued)
+  const int n = queued();
+  if (n >= options_.max_queued)
     return absl::ResourceExhaustedError(absl::StrCat(
-        "job queue is full (", queue_.size(), " queued, limit ", options_.max_queued, "): retry later"));
+        "job queue is full (", n, " queued, limit ", options_.max_queued, "): retry later"));
   return absl::OkStatus();
 }
 
@@ -258,9 +282,10 @@ absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created, int64
     if (!absl::IsNotFound(existing.status())) return existing.status();
   }
   if (stopping_) return absl::UnavailableError("server is shutting down: not accepting jobs");
-  if (int(queue_.size()) >= options_.max_queued)
+  const int64_t waiting = shared_ ? store_->CountQueued().value_or(0) : int64_t(queue_.size());
+  if (waiting >= options_.max_queued)
     return absl::ResourceExhaustedError(absl::StrCat(
-        "job queue is full (", queue_.size(), " queued, limit ", options_.max_queued, "): retry later"));
+        "job queue is full (", waiting, " queued, limit ", options_.max_queued, "): retry later"));
   // Under mu_: concurrent submits of one tenant cannot both pass the last free slot.
   if (absl::Status q = CheckQuota(job.owner, input_bytes); !q.ok()) return q;
   // Stored QUEUED from the start: should the process die before the first event is written,
@@ -277,7 +302,7 @@ absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created, int64
     store_->DeleteJob(j.job.job_id()).IgnoreError();
     return s;
   }
-  queue_.push_back(j.job.job_id());
+  if (!shared_) queue_.push_back(j.job.job_id());  // shared: claimable in the store now
   work_cv_.notify_one();
   return j;
 }
@@ -291,6 +316,22 @@ absl::StatusOr<StoredJob> JobManager::Cancel(const std::string& job_id) {
   }
   auto j = store_->GetJob(job_id);
   if (!j.ok()) return j.status();
+  if (shared_) {
+    // A queued job is cancelled here; one that another server runs (or claims meanwhile: the
+    // cancel event then loses the race for its sequence) is asked to stop, which its server
+    // sees at its next lease renewal.
+    if (j->job.state() == v1::QUEUED) {
+      absl::Status s = TransitionLocked(*j, v1::CANCELLED, "cancelled while queued",
+                                        absl::CancelledError("cancelled by client"));
+      if (s.ok()) return j;
+      if (!absl::IsAborted(s)) return s;
+      j = store_->GetJob(job_id);
+      if (!j.ok()) return j.status();
+    }
+    if (j->job.state() == v1::RUNNING)
+      if (absl::Status s = store_->RequestCancel(job_id); !s.ok()) return s;
+    return j;
+  }
   if (j->job.state() == v1::QUEUED) {
     for (auto q = queue_.begin(); q != queue_.end(); ++q)
       if (*q == job_id) {
@@ -322,6 +363,7 @@ absl::Status JobManager::Delete(const std::string& job_id) {
 
 bool JobManager::WaitForEvent(const std::string& job_id, int64_t after_sequence,
                               absl::Time deadline) {
+  if (shared_) return PollStoreForEvent(job_id, after_sequence, deadline);
   std::unique_lock<std::mutex> lock(mu_);
   // Terminal (and deleted) jobs leave last_seq_: their disappearance is news as well.
   const bool tracked = last_seq_.count(job_id) > 0;
@@ -343,6 +385,117 @@ bool JobManager::WaitForEvent(const std::string& job_id, int64_t after_sequence,
     event_cv_.wait_for(lock, absl::ToChronoNanoseconds(left));
   }
   return true;
+}
+
+bool JobManager::PollStoreForEvent(const std::string& job_id, int64_t after_sequence, absl::Time deadline) {
+  for (;;) {
+    {
+      // A job this server runs wakes the watcher at once; another server's is polled.
+      std::unique_lock<std::mutex> lock(mu_);
+      const absl::Time until = std::min(deadline, absl::Now() + options_.watch_poll);
+      const bool local = event_cv_.wait_until(lock, absl::ToChronoTime(until), [&] {
+        auto it = last_seq_.find(job_id);
+        return stopping_.load() || (it != last_seq_.end() && it->second > after_sequence);
+      });
+      if (local) return true;
+    }
+    auto j = store_->GetJob(job_id);
+    if (!j.ok() || j->job.last_sequence() > after_sequence || IsTerminal(j->job.state())) return true;
+    if (absl::Now() >= deadline) return false;
+  }
+}
+
+void JobManager::SharedWorker() {
+  std::string last_error;
+  for (;;) {
+    if (stopping_) return;
+    auto id = store_->ClaimNext(server_id_, options_.lease);
+    if (id.ok() && !id->empty()) {
+      last_error.clear();
+      RunOne(*id);
+      continue;
+    }
+    if (!id.ok() && id.status().ToString() != last_error) {
+      last_error = id.status().ToString();  // once per distinct error, not every poll
+      std::fprintf(stderr, "tetflow-server: claiming a job: %s\n", last_error.c_str());
+    }
+    std::unique_lock<std::mutex> lock(mu_);
+    if (stopping_) return;
+    // Woken early by a submit to this server; other servers' submits are seen by the poll.
+    work_cv_.wait_for(lock, absl::ToChronoNanoseconds(options_.claim_poll));
+  }
+}
+
+void JobManager::LeaseKeeper() {
+  // Renewals well inside the lease (a few may fail without losing it), and often enough that a
+  // cancel or delete from another server stops the job within about a second.
+  const absl::Duration every = std::clamp(options_.lease / 8, absl::Milliseconds(20), absl::Milliseconds(500));
+  absl::Time next_sweep = absl::Now();
+  std::unique_lock<std::mutex> lock(mu_);
+  // Until the workers are joined, not just until stopping: jobs finishing in a shutdown's grace
+  // keep their leases.
+  while (!keeper_done_) {
+    lock.unlock();
+    RenewOnce();
+    if (!stopping_ && absl::Now() >= next_sweep) {
+      RequeueExpiredOnce();
+      next_sweep = absl::Now() + options_.lease / 2;
+    }
+    lock.lock();
+    keeper_cv_.wait_for(lock, absl::ToChronoNanoseconds(every), [&] { return keeper_done_.load(); });
+  }
+}
+
+void JobManager::RenewOnce() {
+  std::set<std::string> mine;  // running here before the renewal: only these can be lost
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, r] : running_) mine.insert(id);
+  }
+  auto held = store_->RenewLeases(server_id_, options_.lease);
+  if (!held.ok()) {
+    std::fprintf(stderr, "tetflow-server: renewing leases: %s\n", held.status().ToString().c_str());
+    return;
+  }
+  std::lock_guard<std::mutex> lock(mu_);
+  std::set<std::string> still;
+  for (const HeldLease& h : *held) {
+    still.insert(h.job_id);
+    if (!h.cancel_requested) continue;
+    if (auto it = running_.find(h.job_id); it != running_.end()) {
+      int expected = int(Stop::kNone);
+      it->second->stop.compare_exchange_strong(expected, int(Stop::kCancel));
+    }
+  }
+  for (const std::string& id : mine) {
+    auto it = running_.find(id);
+    if (it == running_.end() || still.count(id)) continue;
+    int expected = int(Stop::kNone);
+    if (it->second->stop.compare_exchange_strong(expected, int(Stop::kLost)))
+      std::fprintf(stderr, "tetflow-server: job %s: lease lost (re-queued or deleted by another server): stopping it\n",
+                   id.c_str());
+  }
+}
+
+void JobManager::RequeueExpiredOnce() {
+  auto expired = store_->ExpiredLeases();
+  if (!expired.ok()) {
+    std::fprintf(stderr, "tetflow-server: expired leases: %s\n", expired.status().ToString().c_str());
+    return;
+  }
+  for (const std::string& id : *expired) {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (stopping_) return;
+    if (running_.count(id)) continue;  // ours: the renewal failed, and the store will tell
+    auto j = store_->GetJob(id);
+    if (!j.ok() || j->job.state() != v1::RUNNING) continue;
+    // Another server may re-queue it at the same moment: one of the two events is stored.
+    absl::Status s = RecoverInterruptedLocked(*j, "lease expired (its server stopped): re-queued");
+    if (!s.ok() && !absl::IsAborted(s) && !absl::IsNotFound(s))
+      std::fprintf(stderr, "tetflow-server: job %s: re-queueing after its lease expired: %s\n", id.c_str(),
+                   s.ToString().c_str());
+  }
+  work_cv_.notify_all();
 }
 
 void JobManager::Worker() {
@@ -397,16 +550,19 @@ void JobManager::RunOne(const std::string& job_id) {
     ev.mutable_step()->set_attempt(attempt);
     TrimLabels(ev.mutable_step());
     std::lock_guard<std::mutex> lock(mu_);
-    if (run->stop.load() == int(Stop::kDelete)) return;
+    if (run->stop.load() == int(Stop::kDelete) || run->stop.load() == int(Stop::kLost)) return;
     run->job.job.set_current_step(step.step());
     run->job.job.set_current_iteration(step.iteration());
     run->job.job.set_progress(step.progress());
     run->job.job.set_remaining_seconds(step.remaining_seconds());
     *run->job.job.mutable_current_stats() = ev.step().stats();
     if (step.step() == "input") *run->job.job.mutable_initial_stats() = ev.step().stats();
-    if (absl::Status s = AppendLocked(run->job, std::move(ev)); !s.ok())
+    if (absl::Status s = AppendLocked(run->job, std::move(ev)); !s.ok()) {
       std::fprintf(stderr, "tetflow-server: job %s: storing step event: %s\n",
                    run->job.job.job_id().c_str(), s.ToString().c_str());
+      // Another server wrote the job (took it over) or deleted it: this run is void.
+      if (shared_ && (absl::IsAborted(s) || absl::IsNotFound(s))) run->stop.store(int(Stop::kLost));
+    }
   };
 
   v1::Job work;
@@ -417,8 +573,9 @@ void JobManager::RunOne(const std::string& job_id) {
   std::string result;
   absl::Status status =
       Isolated("the job", [&] { return runner_(work, on_step, cancelled, &result); });
+  if (shared_ && status.ok() && run->stop.load() == int(Stop::kNone)) RenewOnce();  // still ours?
   const Stop stop = Stop(run->stop.load());
-  if (status.ok() && stop != Stop::kDelete) {
+  if (status.ok() && stop != Stop::kDelete && stop != Stop::kLost) {
     status = Isolated("storing the result", [&] { return store_->PutBlob(job_id, "result", result); });
   }
   result.clear();
@@ -429,6 +586,13 @@ void JobManager::RunOne(const std::string& job_id) {
   idle_cv_.notify_all();
   if (stop == Stop::kDelete) {
     store_->DeleteJob(job_id).IgnoreError();  // a result written meanwhile
+    return;
+  }
+  if (stop == Stop::kLost) {
+    std::fprintf(stderr, "tetflow-server: job %s: run dropped: another server took the job over or deleted it\n",
+                 job_id.c_str());
+    last_seq_.erase(job_id);
+    event_cv_.notify_all();
     return;
   }
   StoredJob& j = run->job;
@@ -459,6 +623,7 @@ void JobManager::RunOne(const std::string& job_id) {
   for (int attempt = 0; attempt < 20; ++attempt) {
     s = TransitionLocked(j, to, reason, error);
     if (s.ok() || stopping_) break;
+    if (shared_ && (absl::IsAborted(s) || absl::IsNotFound(s))) break;  // taken over or deleted
     std::fprintf(stderr, "tetflow-server: job %s: storing outcome (try %d): %s\n", job_id.c_str(),
                  attempt + 1, s.ToString().c_str());
     lock.unlock();
@@ -493,9 +658,16 @@ void JobManager::Shutdown(absl::Duration grace) {
   for (std::thread& t : workers_) t.join();
   workers_.clear();
   if (janitor_.joinable()) janitor_.join();
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    keeper_done_ = true;
+    keeper_cv_.notify_all();
+  }
+  if (keeper_.joinable()) keeper_.join();
 }
 
 int JobManager::queued() const {
+  if (shared_) return int(store_->CountQueued().value_or(0));
   std::lock_guard<std::mutex> lock(mu_);
   return int(queue_.size());
 }

@@ -54,6 +54,15 @@ struct JobManagerOptions {
   int64_t tenant_max_active = 0;
   int64_t tenant_max_bytes = 0;
   bool log = true;               // one stderr line per transition
+  // A shared store (JobStore::shared(): several servers on one database). The queue is then
+  // the store's: an idle worker claims the oldest QUEUED job under a lease that this server
+  // renews while it runs; a RUNNING job whose lease expired (its server died) is re-queued by
+  // any server as a new attempt (max_attempts and requeue_interrupted apply as at a restart).
+  std::string server_id;                       // names this server's leases; "" = host:pid:random
+  absl::Duration lease = absl::Seconds(10);    // how long a silent server keeps its jobs
+  absl::Duration claim_poll = absl::Milliseconds(250);  // an idle worker looks for work this often
+  // A watched job that another server runs is read from the store this often.
+  absl::Duration watch_poll = absl::Milliseconds(100);
 };
 
 bool IsTerminal(v1::JobState s);
@@ -104,7 +113,9 @@ class JobManager {
   const JobManagerOptions& options() const { return options_; }
 
  private:
-  enum class Stop : int { kNone = 0, kCancel, kDelete, kTimeLimit, kShutdown };
+  // kLost: another server took the job over (its lease expired) or deleted it; the outcome
+  // of this run is dropped.
+  enum class Stop : int { kNone = 0, kCancel, kDelete, kTimeLimit, kShutdown, kLost };
   struct Running {
     StoredJob job;
     std::atomic<int> stop{0};
@@ -112,6 +123,17 @@ class JobManager {
   };
 
   void Worker();
+  // Shared store: claims jobs from the store instead of the in-memory queue.
+  void SharedWorker();
+  // Shared store: renews this server's leases (and sees cancel requests and take-overs) and
+  // re-queues jobs of servers whose leases expired.
+  void LeaseKeeper();
+  void RenewOnce();
+  void RequeueExpiredOnce();
+  // A job found RUNNING that nobody runs (the process died): re-queued, or FAILED by policy.
+  absl::Status RecoverInterruptedLocked(StoredJob& j, const std::string& requeue_reason);
+  // Shared store: whether the store shows news for a watcher (or the deadline passed: false).
+  bool PollStoreForEvent(const std::string& job_id, int64_t after_sequence, absl::Time deadline);
   // Deletes terminal jobs older than options_.retain, every little while, until shutdown.
   void Janitor();
   void ExpireOnce();
@@ -137,6 +159,11 @@ class JobManager {
   std::map<std::string, int64_t> last_seq_;  // non-terminal jobs: latest event sequence
   std::vector<std::thread> workers_;
   std::thread janitor_;
+  const bool shared_;       // store_->shared()
+  std::string server_id_;   // shared store: the lease owner name
+  std::thread keeper_;      // shared store: LeaseKeeper
+  std::condition_variable keeper_cv_;
+  std::atomic<bool> keeper_done_{false};  // the workers are joined: the keeper may end
   std::condition_variable janitor_cv_;
   std::atomic<bool> stopping_{false};
   bool started_ = false;

@@ -9,6 +9,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/time/time.h"
 #include "tetflow/v1/tetflow.pb.h"
 
 namespace tetflow::server {
@@ -27,6 +28,12 @@ struct TenantUsage {
   int64_t jobs = 0;    // stored jobs, any state
   int64_t active = 0;  // QUEUED or RUNNING
   int64_t bytes = 0;   // bytes of their stored meshes (inputs and results)
+};
+
+// A job this server holds the lease of, as the store sees it now.
+struct HeldLease {
+  std::string job_id;
+  bool cancel_requested = false;  // another server was asked to cancel it
 };
 
 struct JobPage {
@@ -48,7 +55,9 @@ class JobStore {
   // Replaces the job's record (matched by job_id).
   virtual absl::Status UpdateJob(const StoredJob& job) = 0;
   // Appends `event` (its sequence must be job.last_sequence + 1) and, in the same transaction,
-  // writes `job` when given. Atomic: either both are stored or neither.
+  // writes `job` when given. Atomic: either both are stored or neither. A shared store answers
+  // ABORTED when that sequence is already stored (another server wrote the job since it was
+  // read: the caller's copy is stale) and NOT_FOUND when the job was deleted.
   virtual absl::Status AppendEvent(const v1::JobEvent& event, const StoredJob* job) = 0;
   // Events of a job with sequence > after_sequence, ascending, at most `limit`.
   virtual absl::StatusOr<std::vector<v1::JobEvent>> ReadEvents(const std::string& job_id,
@@ -75,6 +84,35 @@ class JobStore {
   // input and its job row). Call only while no submit is in flight (at start). Returns how many
   // jobs' blobs were removed.
   virtual absl::StatusOr<int> RemoveUnreferencedBlobs() = 0;
+
+  // The shared queue, for stores that several servers use at once (PostgreSQL). The embedded
+  // store is not shared: its one server keeps the queue in memory and never calls these.
+  // In a shared store a job is run by whoever holds its lease; the lease's clock is the
+  // store's, so servers' clocks need not agree.
+  virtual bool shared() const { return false; }
+  // Claims the oldest QUEUED job whose lease is free or expired for `server_id` until now +
+  // `lease`; "" when there is none. The job stays QUEUED until its claimer stores RUNNING.
+  virtual absl::StatusOr<std::string> ClaimNext(const std::string& /*server_id*/, absl::Duration /*lease*/) {
+    return absl::UnimplementedError("this job store has no shared queue");
+  }
+  // Extends every lease `server_id` still holds to now + `lease` and returns those jobs; a
+  // running job missing from the answer was taken over or deleted by another server.
+  virtual absl::StatusOr<std::vector<HeldLease>> RenewLeases(const std::string& /*server_id*/,
+                                                             absl::Duration /*lease*/) {
+    return absl::UnimplementedError("this job store has no shared queue");
+  }
+  // RUNNING jobs whose lease has expired (their server died or hung).
+  virtual absl::StatusOr<std::vector<std::string>> ExpiredLeases() {
+    return absl::UnimplementedError("this job store has no shared queue");
+  }
+  // Asks the server running `job_id` to cancel it (seen at its next lease renewal).
+  virtual absl::Status RequestCancel(const std::string& /*job_id*/) {
+    return absl::UnimplementedError("this job store has no shared queue");
+  }
+  // QUEUED jobs of all servers (for the queue bound).
+  virtual absl::StatusOr<int64_t> CountQueued() {
+    return absl::UnimplementedError("this job store has no shared queue");
+  }
 };
 
 }  // namespace tetflow::server

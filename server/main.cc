@@ -15,7 +15,15 @@
 
 ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
           "HOST:PORT to listen on (loopback by default; 0.0.0.0:PORT for all interfaces; port 0 picks one)");
-ABSL_FLAG(std::string, data, "", "data directory: jobs.db (SQLite) and blobs/ (meshes); required");
+ABSL_FLAG(std::string, data, "", "data directory of the SQLite store: jobs.db and blobs/ (meshes); required unless --store");
+ABSL_FLAG(std::string, store, "",
+          "the job store: empty = SQLite in --data; a postgresql:// URI or a libpq connection string "
+          "('host=... dbname=...') = PostgreSQL, shared by every server given the same database "
+          "(one queue; any server answers about any job; meshes stored in the database)");
+ABSL_FLAG(absl::Duration, lease, absl::Seconds(10),
+          "PostgreSQL store: a job whose server has not renewed its lease for this long (it died) is "
+          "re-queued by another server as a new attempt");
+ABSL_FLAG(std::string, server_id, "", "PostgreSQL store: this server's name in job leases (default host:pid:random)");
 ABSL_FLAG(int, max_running, 1, "jobs run concurrently");
 ABSL_FLAG(int, max_queued, 64, "queued jobs accepted before SubmitJob answers RESOURCE_EXHAUSTED");
 ABSL_FLAG(double, job_time_limit, 0, "seconds a job may run before it FAILS with DEADLINE_EXCEEDED; 0 = no limit");
@@ -55,7 +63,8 @@ ABSL_FLAG(int, max_connection_age, 0, "seconds after which a connection is recyc
 ABSL_FLAG(int, submit_idle, 60, "seconds a submit may wait between two messages before it is cancelled");
 
 int main(int argc, char** argv) {
-  absl::SetProgramUsageMessage("tetflow-server --data DIR [--listen HOST:PORT] [options]");
+  absl::SetProgramUsageMessage(
+      "tetflow-server (--data DIR | --store postgresql://...) [--listen HOST:PORT] [options]");
   // --help lists the flags of this file (absl's default looks for a file named after the binary).
   absl::FlagsUsageConfig usage;
   usage.contains_help_flags = [](absl::string_view file) { return absl::EndsWith(file, "server/main.cc"); };
@@ -75,6 +84,13 @@ int main(int argc, char** argv) {
   tetflow::server::ServerConfig c;
   c.listen = absl::GetFlag(FLAGS_listen);
   c.data_dir = absl::GetFlag(FLAGS_data);
+  c.store = absl::GetFlag(FLAGS_store);
+  c.jobs.lease = absl::GetFlag(FLAGS_lease);
+  c.jobs.server_id = absl::GetFlag(FLAGS_server_id);
+  if (c.jobs.lease < absl::Seconds(1)) {
+    std::fprintf(stderr, "tetflow-server: --lease must be at least 1s\n");
+    return 2;
+  }
   c.jobs.max_running = absl::GetFlag(FLAGS_max_running);
   c.jobs.max_queued = absl::GetFlag(FLAGS_max_queued);
   c.jobs.time_limit_seconds = absl::GetFlag(FLAGS_job_time_limit);

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/match.h"
 #include "server/http_server.h"
+#include "server/postgres_job_store.h"
 #include "server/sqlite_job_store.h"
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/resource_quota.h>
@@ -31,7 +32,12 @@ constexpr char kServiceName[] = "tetflow.v1.Tetflow";
 
 absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const ServerConfig& config,
                                                                     const RunnerFactory& make_runner) {
-  if (config.data_dir.empty()) return absl::InvalidArgumentError("--data DIR is required");
+  const bool postgres = !config.store.empty();
+  if (postgres && !IsPostgresConninfo(config.store))
+    return absl::InvalidArgumentError(
+        "--store must be a postgresql:// URI or a libpq connection string (host=... dbname=...); "
+        "leave it out for the SQLite store in --data");
+  if (!postgres && config.data_dir.empty()) return absl::InvalidArgumentError("--data DIR is required");
   std::unique_ptr<TetflowServer> s(new TetflowServer());
   s->config_ = config;
   if (!config.tokens_file.empty()) {
@@ -54,9 +60,15 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
     creds = grpc::SslServerCredentials(ssl);
   }
 
-  auto store = SqliteJobStore::Open(config.data_dir);
-  if (!store.ok()) return store.status();
-  s->store_ = *std::move(store);
+  if (postgres) {
+    auto store = PostgresJobStore::Open(config.store);
+    if (!store.ok()) return store.status();
+    s->store_ = *std::move(store);
+  } else {
+    auto store = SqliteJobStore::Open(config.data_dir);
+    if (!store.ok()) return store.status();
+    s->store_ = *std::move(store);
+  }
   if (auto n = s->store_->RemoveUnreferencedBlobs(); !n.ok()) return n.status();
   else if (*n > 0) std::fprintf(stderr, "tetflow-server: removed the stored inputs of %d unrecorded submits\n", *n);
   s->metrics_ = std::make_unique<Metrics>();
@@ -138,7 +150,8 @@ absl::StatusOr<std::unique_ptr<TetflowServer>> TetflowServer::Start(const Server
   health->SetServingStatus("", true);
   health->SetServingStatus(kServiceName, true);
   std::fprintf(stderr, "tetflow-server: listening on %s (port %d), data %s, %d running / %d queued max%s%s\n",
-               s->address().c_str(), s->port_, config.data_dir.c_str(), config.jobs.max_running,
+               s->address().c_str(), s->port_, postgres ? "in PostgreSQL (shared)" : config.data_dir.c_str(),
+               config.jobs.max_running,
                config.jobs.max_queued, s->auth_.enabled() ? ", token auth" : "",
                config.tls_cert_file.empty() ? "" : ", TLS");
   return s;

@@ -19,7 +19,10 @@ class HttpFrontend;
 
 struct ServerConfig {
   std::string listen = "127.0.0.1:50051";  // HOST:PORT; port 0 picks a free one
-  std::string data_dir;                    // required: the store lives here
+  std::string data_dir;                    // the SQLite store lives here (required without `store`)
+  // Empty: the embedded SQLite store in data_dir. A postgresql:// URI or a libpq connection
+  // string ("host=... dbname=..."): the shared PostgreSQL store, which several servers use.
+  std::string store;
   JobManagerOptions jobs;
   int64_t max_input_bytes = int64_t(4) << 30;
   int64_t max_decoded_bytes = int64_t(4) << 30;  // what a file's gzip/zlib/base64 may decode to

@@ -1,0 +1,520 @@
+#include "server/postgres_job_store.h"
+
+#include <endian.h>
+#include <libpq-fe.h>
+
+#include <cstring>
+#include <utility>
+
+#include "absl/strings/ascii.h"
+#include "absl/strings/escaping.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+
+namespace tetflow::server {
+namespace {
+
+// A statement parameter: text-format numbers, binary strings and bytea.
+struct Param {
+  std::string value;
+  bool binary;
+};
+Param Bin(std::string s) { return {std::move(s), true}; }
+Param Num(int64_t v) { return {absl::StrCat(v), false}; }
+
+bool SafeName(const std::string& s) {
+  if (s.empty() || s.size() > 128) return false;
+  for (char c : s)
+    if (!(absl::ascii_isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) return false;
+  return true;
+}
+
+int64_t Millis(absl::Duration d) { return std::max<int64_t>(1, absl::ToInt64Milliseconds(d)); }
+
+// Every schema object of version 1 (created in one transaction, under the advisory lock).
+constexpr char kSchemaV1[] = R"sql(
+CREATE TABLE jobs (
+  seq BIGSERIAL PRIMARY KEY,
+  job_id TEXT NOT NULL UNIQUE,
+  owner TEXT NOT NULL,
+  request_id TEXT NOT NULL,
+  state INTEGER NOT NULL,
+  data BYTEA NOT NULL,
+  fingerprint TEXT NOT NULL DEFAULT '',
+  lease_owner TEXT,
+  lease_expires TIMESTAMPTZ,
+  cancel_requested BOOLEAN NOT NULL DEFAULT false);
+CREATE UNIQUE INDEX jobs_request ON jobs (owner, request_id) WHERE request_id <> '';
+CREATE INDEX jobs_owner_state ON jobs (owner, state, seq);
+CREATE INDEX jobs_state_seq ON jobs (state, seq);
+CREATE TABLE events (
+  job_id TEXT NOT NULL REFERENCES jobs (job_id) ON DELETE CASCADE,
+  seq BIGINT NOT NULL,
+  data BYTEA NOT NULL,
+  PRIMARY KEY (job_id, seq));
+CREATE TABLE blobs (
+  job_id TEXT NOT NULL,
+  name TEXT NOT NULL,
+  chunk INTEGER NOT NULL,
+  data BYTEA NOT NULL,
+  created TIMESTAMPTZ NOT NULL DEFAULT now(),
+  PRIMARY KEY (job_id, name, chunk));
+)sql";
+
+// Any number that names this store's migrations (pg_advisory_xact_lock's key).
+constexpr int64_t kMigrationLock = 0x7465746666c6f77;
+
+constexpr char kJobColumns[] = "owner, data, fingerprint";
+
+}  // namespace
+
+bool IsPostgresConninfo(const std::string& store) {
+  return absl::StartsWith(store, "postgresql://") || absl::StartsWith(store, "postgres://") ||
+         absl::StrContains(store, '=');
+}
+
+// A PGresult freed on scope exit.
+class PostgresJobStore::Result {
+ public:
+  explicit Result(PGresult* r) : r_(r) {}
+  Result(Result&& o) noexcept : r_(std::exchange(o.r_, nullptr)) {}
+  Result& operator=(Result&& o) noexcept {
+    std::swap(r_, o.r_);
+    return *this;
+  }
+  ~Result() { PQclear(r_); }
+  int rows() const { return PQntuples(r_); }
+  bool null(int r, int c) const { return PQgetisnull(r_, r, c); }
+  std::string bytes(int r, int c) const {
+    return std::string(PQgetvalue(r_, r, c), size_t(PQgetlength(r_, r, c)));
+  }
+  // A BIGINT column (binary: 8 bytes, big-endian).
+  int64_t int64(int r, int c) const {
+    uint64_t v = 0;
+    if (PQgetlength(r_, r, c) == 8) std::memcpy(&v, PQgetvalue(r_, r, c), 8);
+    return int64_t(be64toh(v));
+  }
+  bool boolean(int r, int c) const { return PQgetlength(r_, r, c) == 1 && PQgetvalue(r_, r, c)[0] != 0; }
+  absl::StatusOr<StoredJob> job(int r, int first_col) const {
+    StoredJob j;
+    j.owner = bytes(r, first_col);
+    j.fingerprint = bytes(r, first_col + 2);
+    if (!j.job.ParseFromString(bytes(r, first_col + 1)))
+      return absl::DataLossError("job store: unreadable job record");
+    return j;
+  }
+
+ private:
+  PGresult* r_;
+};
+
+absl::StatusOr<std::unique_ptr<PostgresJobStore>> PostgresJobStore::Open(const std::string& conninfo) {
+  // connect_timeout first: the connection string given may override it.
+  const char* keys[] = {"connect_timeout", "application_name", "dbname", nullptr};
+  const char* values[] = {"10", "tetflow-server", conninfo.c_str(), nullptr};
+  pg_conn* conn = PQconnectdbParams(keys, values, /*expand_dbname=*/1);
+  if (conn == nullptr) return absl::ResourceExhaustedError("PostgreSQL job store: out of memory");
+  if (PQstatus(conn) != CONNECTION_OK) {
+    std::string msg = absl::StripTrailingAsciiWhitespace(PQerrorMessage(conn)).data();
+    PQfinish(conn);
+    return absl::UnavailableError(absl::StrCat("PostgreSQL job store: cannot connect: ", msg));
+  }
+  const char* host = PQhost(conn);
+  std::string where = absl::StrCat("PostgreSQL database '", PQdb(conn), "' on ",
+                                   host && host[0] == '/' ? absl::StrCat("socket ", host)
+                                                          : absl::StrCat(host ? host : "?", ":", PQport(conn)));
+  std::unique_ptr<PostgresJobStore> s(new PostgresJobStore(conn, std::move(where)));
+  std::lock_guard<std::mutex> lock(s->mu_);
+  if (absl::Status m = s->Migrate(); !m.ok()) return m;
+  return s;
+}
+
+PostgresJobStore::~PostgresJobStore() { PQfinish(conn_); }
+
+namespace {
+
+// Runs `sql` on `conn` with `params`; binary results. SQLSTATE class 23 (integrity) is told
+// apart, so that callers can say "already there" or "gone".
+absl::StatusOr<PGresult*> Exec(pg_conn* conn, const std::string& where, const char* what,
+                               const char* sql, const std::vector<Param>& params) {
+  if (PQstatus(conn) != CONNECTION_OK) PQreset(conn);  // a restarted database, a dropped link
+  if (PQstatus(conn) != CONNECTION_OK)
+    return absl::UnavailableError(absl::StrCat("job store (", where, "): ", what, ": not connected: ",
+                                               absl::StripTrailingAsciiWhitespace(PQerrorMessage(conn))));
+  std::vector<const char*> vals;
+  std::vector<int> lens, fmts;
+  for (const Param& p : params) {
+    vals.push_back(p.value.c_str());
+    lens.push_back(int(p.value.size()));
+    fmts.push_back(p.binary ? 1 : 0);
+  }
+  PGresult* r = params.empty() ? PQexecParams(conn, sql, 0, nullptr, nullptr, nullptr, nullptr, 1)
+                               : PQexecParams(conn, sql, int(params.size()), nullptr, vals.data(),
+                                              lens.data(), fmts.data(), 1);
+  const ExecStatusType st = r ? PQresultStatus(r) : PGRES_FATAL_ERROR;
+  if (st == PGRES_COMMAND_OK || st == PGRES_TUPLES_OK) return r;
+  const char* state = r ? PQresultErrorField(r, PG_DIAG_SQLSTATE) : nullptr;
+  const std::string code = state ? state : "";
+  const std::string msg = absl::StrCat(
+      "job store (", where, "): ", what, ": ",
+      absl::StripTrailingAsciiWhitespace(r ? PQresultErrorMessage(r) : PQerrorMessage(conn)));
+  PQclear(r);
+  if (code == "23505") return absl::AlreadyExistsError(msg);
+  if (code == "23503") return absl::NotFoundError(msg);
+  if (PQstatus(conn) != CONNECTION_OK || absl::StartsWith(code, "08")) return absl::UnavailableError(msg);
+  return absl::InternalError(msg);
+}
+
+}  // namespace
+
+// The statements below go through this: one call, one statement (an implicit transaction).
+#define TETFLOW_PG_RUN(var, what, sql, ...)                                \
+  auto var##_r = Exec(conn_, where_, what, sql, std::vector<Param>{__VA_ARGS__}); \
+  if (!var##_r.ok()) return var##_r.status();                             \
+  Result var(*var##_r)
+
+absl::Status PostgresJobStore::Migrate() {
+  auto step = [&](const char* what, const char* sql, std::vector<Param> p = {}) -> absl::Status {
+    auto r = Exec(conn_, where_, what, sql, p);
+    if (!r.ok()) return r.status();
+    PQclear(*r);
+    return absl::OkStatus();
+  };
+  auto rollback = [&](absl::Status s) {
+    step("rollback", "ROLLBACK").IgnoreError();
+    return s;
+  };
+  if (auto s = step("settings", "SET client_min_messages = warning"); !s.ok()) return s;
+  if (auto s = step("begin", "BEGIN"); !s.ok()) return s;
+  if (auto s = step("migration lock", "SELECT pg_advisory_xact_lock($1::bigint)", {Num(kMigrationLock)}); !s.ok())
+    return rollback(s);
+  if (auto s = step("schema version table", "CREATE TABLE IF NOT EXISTS tetflow_schema (version INTEGER NOT NULL)");
+      !s.ok())
+    return rollback(s);
+  auto v = Exec(conn_, where_, "schema version", "SELECT max(version)::bigint FROM tetflow_schema", {});
+  if (!v.ok()) return rollback(v.status());
+  Result vr(*v);
+  const int64_t version = vr.null(0, 0) ? 0 : vr.int64(0, 0);
+  if (version > kSchemaVersion)
+    return rollback(absl::FailedPreconditionError(absl::StrCat(
+        where_, " has tetflow schema version ", version, ", newer than this server's (", kSchemaVersion,
+        "): upgrade this server")));
+  if (version < 1) {
+    // One statement each (the extended protocol takes one at a time).
+    for (absl::string_view stmt : absl::StrSplit(kSchemaV1, ';')) {
+      const std::string sql(absl::StripAsciiWhitespace(stmt));
+      if (sql.empty()) continue;
+      if (auto s = step("creating the schema", sql.c_str()); !s.ok()) return rollback(s);
+    }
+    if (auto s = step("schema version", "INSERT INTO tetflow_schema (version) VALUES ($1::integer)",
+                      {Num(kSchemaVersion)});
+        !s.ok())
+      return rollback(s);
+  }
+  return step("commit", "COMMIT");
+}
+
+absl::StatusOr<int> PostgresJobStore::SchemaVersion() {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(r, "schema version", "SELECT max(version)::bigint FROM tetflow_schema");
+  return r.null(0, 0) ? 0 : int(r.int64(0, 0));
+}
+
+absl::StatusOr<StoredJob> PostgresJobStore::CreateJob(const StoredJob& job, bool* created) {
+  std::lock_guard<std::mutex> lock(mu_);
+  *created = false;
+  // Held by "submitting" until the submit event is stored (which clears the lease): no server
+  // claims a job whose first event is still being written. A submitter that dies there leaves
+  // a job that becomes claimable when this expires.
+  TETFLOW_PG_RUN(ins, "insert job",
+                 "INSERT INTO jobs (job_id, owner, request_id, state, data, fingerprint, lease_owner, lease_expires) "
+                 "VALUES ($1::text, $2::text, $3::text, $4::integer, $5::bytea, $6::text, 'submitting', "
+                 "now() + interval '60 seconds') ON CONFLICT DO NOTHING RETURNING job_id",
+                 Bin(job.job.job_id()), Bin(job.owner), Bin(job.job.request_id()), Num(job.job.state()),
+                 Bin(job.job.SerializeAsString()), Bin(job.fingerprint));
+  if (ins.rows() == 1) {
+    *created = true;
+    return job;
+  }
+  // A conflict: the same (owner, request_id), perhaps submitted to another server just now.
+  if (!job.job.request_id().empty()) {
+    TETFLOW_PG_RUN(q, "find job",
+                   absl::StrCat("SELECT ", kJobColumns, " FROM jobs WHERE owner = $1::text AND request_id = $2::text").c_str(),
+                   Bin(job.owner), Bin(job.job.request_id()));
+    if (q.rows() == 1) return q.job(0, 0);
+  }
+  return absl::AlreadyExistsError(absl::StrCat("job '", job.job.job_id(), "' already exists"));
+}
+
+absl::StatusOr<StoredJob> PostgresJobStore::GetJob(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "get job", "SELECT owner, data, fingerprint FROM jobs WHERE job_id = $1::text", Bin(job_id));
+  if (q.rows() == 0) return absl::NotFoundError(absl::StrCat("job '", job_id, "' not found"));
+  return q.job(0, 0);
+}
+
+absl::StatusOr<StoredJob> PostgresJobStore::FindByRequestId(const std::string& owner,
+                                                            const std::string& request_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "find job",
+                 "SELECT owner, data, fingerprint FROM jobs WHERE owner = $1::text AND request_id = $2::text",
+                 Bin(owner), Bin(request_id));
+  if (q.rows() == 0) return absl::NotFoundError(absl::StrCat("no job with request_id '", request_id, "'"));
+  return q.job(0, 0);
+}
+
+absl::Status PostgresJobStore::UpdateJob(const StoredJob& job) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(up, "update job",
+                 "UPDATE jobs SET state = $2::integer, data = $3::bytea WHERE job_id = $1::text RETURNING job_id",
+                 Bin(job.job.job_id()), Num(job.job.state()), Bin(job.job.SerializeAsString()));
+  if (up.rows() != 1)
+    return absl::NotFoundError(absl::StrCat("job '", job.job.job_id(), "' not found (deleted?)"));
+  return absl::OkStatus();
+}
+
+absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const StoredJob* job) {
+  std::lock_guard<std::mutex> lock(mu_);
+  absl::StatusOr<PGresult*> r;
+  if (job == nullptr) {
+    r = Exec(conn_, where_, "insert event",
+             "INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea)",
+             {Bin(event.job_id()), Num(event.sequence()), Bin(event.SerializeAsString())});
+  } else {
+    // One statement, so one transaction: the event and the record, or neither. A lease lives
+    // while the job is RUNNING (or claimed and still QUEUED): storing QUEUED (a re-queue, the
+    // submit event) or a terminal state frees it. A cancel request outlives a re-queue (its
+    // next server cancels it at once) and ends with the job.
+    r = Exec(conn_, where_, "store event",
+             "WITH ev AS (INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea) "
+             "RETURNING job_id) "
+             "UPDATE jobs SET state = $4::integer, data = $5::bytea, "
+             " lease_owner = CASE WHEN $4::integer = $6::integer THEN lease_owner END, "
+             " lease_expires = CASE WHEN $4::integer = $6::integer THEN lease_expires END, "
+             " cancel_requested = cancel_requested AND $4::integer IN ($6::integer, $7::integer) "
+             "FROM ev WHERE jobs.job_id = ev.job_id RETURNING jobs.job_id",
+             {Bin(event.job_id()), Num(event.sequence()), Bin(event.SerializeAsString()), Num(job->job.state()),
+              Bin(job->job.SerializeAsString()), Num(v1::RUNNING), Num(v1::QUEUED)});
+  }
+  if (!r.ok()) {
+    if (absl::IsAlreadyExists(r.status()))
+      return absl::AbortedError(absl::StrCat("job '", event.job_id(), "': event ", event.sequence(),
+                                             " was stored by another server meanwhile (the job was taken over)"));
+    if (absl::IsNotFound(r.status()))
+      return absl::NotFoundError(absl::StrCat("job '", event.job_id(), "' not found (deleted?)"));
+    return r.status();
+  }
+  Result res(*r);
+  if (job != nullptr && res.rows() != 1)
+    return absl::NotFoundError(absl::StrCat("job '", event.job_id(), "' not found (deleted?)"));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::vector<v1::JobEvent>> PostgresJobStore::ReadEvents(const std::string& job_id,
+                                                                        int64_t after_sequence, int limit) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "read events",
+                 "SELECT data FROM events WHERE job_id = $1::text AND seq > $2::bigint ORDER BY seq LIMIT $3::bigint",
+                 Bin(job_id), Num(after_sequence), Num(limit));
+  std::vector<v1::JobEvent> out(size_t(q.rows()));
+  for (int i = 0; i < q.rows(); ++i)
+    if (!out[size_t(i)].ParseFromString(q.bytes(i, 0))) return absl::DataLossError("job store: unreadable event");
+  return out;
+}
+
+absl::StatusOr<JobPage> PostgresJobStore::ListJobs(const std::optional<std::string>& owner,
+                                                   const std::vector<v1::JobState>& states,
+                                                   const std::string& page_token, int page_size) {
+  // As in the SQLite store: a page token is the last job of the previous page (web-safe base64
+  // of its id), resolved within the caller's own jobs.
+  std::lock_guard<std::mutex> lock(mu_);
+  int64_t after = 0;
+  if (!page_token.empty()) {
+    std::string last_id;
+    const auto bad = [&] {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "bad or expired page_token '", page_token.substr(0, 64), "' (list again from the start)"));
+    };
+    if (page_token.size() > 256 || !absl::WebSafeBase64Unescape(page_token, &last_id) || !SafeName(last_id))
+      return bad();
+    TETFLOW_PG_RUN(q, "list jobs",
+                   "SELECT seq FROM jobs WHERE job_id = $1::text AND ($2::text = '\x01' OR owner = $2::text)",
+                   Bin(last_id), Bin(owner ? *owner : std::string("\x01")));
+    if (q.rows() != 1) return bad();
+    after = q.int64(0, 0);
+  }
+  std::string sql = "SELECT seq, owner, data, fingerprint FROM jobs WHERE seq > $1::bigint";
+  std::vector<Param> params = {Num(after), Num(page_size + 1)};
+  if (owner) {
+    sql += " AND owner = $3::text";
+    params.push_back(Bin(*owner));
+  }
+  if (!states.empty()) {
+    std::vector<std::string> s;
+    for (v1::JobState st : states) s.push_back(absl::StrCat(int(st)));
+    sql += absl::StrCat(" AND state IN (", absl::StrJoin(s, ","), ")");
+  }
+  sql += " ORDER BY seq LIMIT $2::bigint";
+  auto r = Exec(conn_, where_, "list jobs", sql.c_str(), params);
+  if (!r.ok()) return r.status();
+  Result q(*r);
+  JobPage page;
+  for (int i = 0; i < q.rows(); ++i) {
+    if (int(page.jobs.size()) == page_size) {
+      page.next_page_token = absl::WebSafeBase64Escape(page.jobs.back().job.job_id());
+      break;
+    }
+    auto j = q.job(i, 1);
+    if (!j.ok()) return j.status();
+    page.jobs.push_back(*std::move(j));
+  }
+  return page;
+}
+
+absl::Status PostgresJobStore::DeleteJob(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  // Events go with the job (ON DELETE CASCADE); blobs in the same statement.
+  TETFLOW_PG_RUN(d, "delete job",
+                 "WITH b AS (DELETE FROM blobs WHERE job_id = $1::text) DELETE FROM jobs WHERE job_id = $1::text",
+                 Bin(job_id));
+  return absl::OkStatus();
+}
+
+absl::Status PostgresJobStore::PutBlob(const std::string& job_id, const std::string& name,
+                                       const std::string& data) {
+  if (!SafeName(job_id) || !SafeName(name))
+    return absl::InvalidArgumentError(absl::StrCat("bad blob name '", job_id, "/", name, "'"));
+  std::lock_guard<std::mutex> lock(mu_);
+  auto step = [&](const char* what, const char* sql, std::vector<Param> p) -> absl::Status {
+    auto r = Exec(conn_, where_, what, sql, p);
+    if (!r.ok()) return r.status();
+    PQclear(*r);
+    return absl::OkStatus();
+  };
+  // One transaction: a reader sees the old chunks or all the new ones, never a mix.
+  if (auto s = step("store mesh", "BEGIN", {}); !s.ok()) return s;
+  auto fail = [&](absl::Status s) {
+    step("rollback", "ROLLBACK", {}).IgnoreError();
+    return absl::Status(s.code(), absl::StrCat("storing ", job_id, "/", name, ": ", s.message()));
+  };
+  if (auto s = step("store mesh", "DELETE FROM blobs WHERE job_id = $1::text AND name = $2::text",
+                    {Bin(job_id), Bin(name)});
+      !s.ok())
+    return fail(s);
+  size_t off = 0;
+  int chunk = 0;
+  do {
+    const size_t n = std::min(kChunkBytes, data.size() - off);
+    if (auto s = step("store mesh",
+                      "INSERT INTO blobs (job_id, name, chunk, data) VALUES ($1::text, $2::text, $3::integer, $4::bytea)",
+                      {Bin(job_id), Bin(name), Num(chunk), Bin(data.substr(off, n))});
+        !s.ok())
+      return fail(s);
+    off += n;
+    ++chunk;
+  } while (off < data.size());
+  if (auto s = step("store mesh", "COMMIT", {}); !s.ok()) return fail(s);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::string> PostgresJobStore::GetBlob(const std::string& job_id, const std::string& name) {
+  if (!SafeName(job_id) || !SafeName(name))
+    return absl::InvalidArgumentError(absl::StrCat("bad blob name '", job_id, "/", name, "'"));
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "read mesh",
+                 "SELECT data, chunk::bigint FROM blobs WHERE job_id = $1::text AND name = $2::text ORDER BY chunk",
+                 Bin(job_id), Bin(name));
+  if (q.rows() == 0) return absl::NotFoundError(absl::StrCat("job '", job_id, "' has no stored ", name));
+  std::string out;
+  for (int i = 0; i < q.rows(); ++i) {
+    if (q.int64(i, 1) != i)
+      return absl::DataLossError(absl::StrCat("job '", job_id, "': stored ", name, " lacks chunk ", i));
+    out += q.bytes(i, 0);
+  }
+  return out;
+}
+
+absl::Status PostgresJobStore::DeleteBlob(const std::string& job_id, const std::string& name) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(d, "delete mesh", "DELETE FROM blobs WHERE job_id = $1::text AND name = $2::text", Bin(job_id),
+                 Bin(name));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<TenantUsage> PostgresJobStore::Usage(const std::string& owner) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "usage",
+                 "SELECT count(*)::bigint, (count(*) FILTER (WHERE state IN ($2::integer, $3::integer)))::bigint, "
+                 "(SELECT coalesce(sum(octet_length(b.data)), 0)::bigint FROM blobs b "
+                 "  WHERE b.job_id IN (SELECT job_id FROM jobs WHERE owner = $1::text)) "
+                 "FROM jobs WHERE owner = $1::text",
+                 Bin(owner), Num(v1::QUEUED), Num(v1::RUNNING));
+  TenantUsage u;
+  u.jobs = q.int64(0, 0);
+  u.active = q.int64(0, 1);
+  u.bytes = q.int64(0, 2);
+  return u;
+}
+
+absl::StatusOr<int> PostgresJobStore::RemoveUnreferencedBlobs() {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(d, "removing unreferenced meshes",
+                 "WITH d AS (DELETE FROM blobs b WHERE b.created < now() - interval '1 hour' AND NOT EXISTS "
+                 "(SELECT 1 FROM jobs j WHERE j.job_id = b.job_id) RETURNING b.job_id) "
+                 "SELECT count(DISTINCT job_id)::bigint FROM d");
+  return int(d.int64(0, 0));
+}
+
+absl::StatusOr<std::string> PostgresJobStore::ClaimNext(const std::string& server_id, absl::Duration lease) {
+  std::lock_guard<std::mutex> lock(mu_);
+  // SKIP LOCKED: servers claiming at once take different jobs instead of queueing on one row.
+  TETFLOW_PG_RUN(q, "claim a job",
+                 "UPDATE jobs SET lease_owner = $1::text, lease_expires = now() + $2::bigint * interval '1 millisecond' "
+                 "WHERE seq = (SELECT seq FROM jobs WHERE state = $3::integer AND "
+                 "  (lease_expires IS NULL OR lease_expires < now()) ORDER BY seq LIMIT 1 FOR UPDATE SKIP LOCKED) "
+                 "RETURNING job_id",
+                 Bin(server_id), Num(Millis(lease)), Num(v1::QUEUED));
+  return q.rows() == 1 ? q.bytes(0, 0) : std::string();
+}
+
+absl::StatusOr<std::vector<HeldLease>> PostgresJobStore::RenewLeases(const std::string& server_id,
+                                                                     absl::Duration lease) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "renew leases",
+                 "UPDATE jobs SET lease_expires = now() + $2::bigint * interval '1 millisecond' "
+                 "WHERE lease_owner = $1::text AND state IN ($3::integer, $4::integer) "
+                 "RETURNING job_id, cancel_requested",
+                 Bin(server_id), Num(Millis(lease)), Num(v1::QUEUED), Num(v1::RUNNING));
+  std::vector<HeldLease> out(size_t(q.rows()));
+  for (int i = 0; i < q.rows(); ++i) out[size_t(i)] = {q.bytes(i, 0), q.boolean(i, 1)};
+  return out;
+}
+
+absl::StatusOr<std::vector<std::string>> PostgresJobStore::ExpiredLeases() {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "expired leases",
+                 "SELECT job_id FROM jobs WHERE state = $1::integer AND (lease_expires IS NULL OR lease_expires < now()) "
+                 "ORDER BY seq",
+                 Num(v1::RUNNING));
+  std::vector<std::string> out;
+  for (int i = 0; i < q.rows(); ++i) out.push_back(q.bytes(i, 0));
+  return out;
+}
+
+absl::Status PostgresJobStore::RequestCancel(const std::string& job_id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "request cancel", "UPDATE jobs SET cancel_requested = true WHERE job_id = $1::text",
+                 Bin(job_id));
+  return absl::OkStatus();
+}
+
+absl::StatusOr<int64_t> PostgresJobStore::CountQueued() {
+  std::lock_guard<std::mutex> lock(mu_);
+  TETFLOW_PG_RUN(q, "count queued", "SELECT count(*)::bigint FROM jobs WHERE state = $1::integer",
+                 Num(v1::QUEUED));
+  return q.int64(0, 0);
+}
+
+}  // namespace tetflow::server

@@ -1,0 +1,78 @@
+// The shared store: jobs, events and meshes in one PostgreSQL database, so that several
+// tetflow servers share one queue and any of them answers about any job. Through libpq (the C
+// client library that PostgreSQL itself ships and Debian packages as libpq-dev): the store
+// needs a handful of parameterised statements, binary bytea and SQLSTATE codes, which libpq
+// gives directly; libpqxx would add a C++ layer (and a second package) over the same calls.
+#pragma once
+
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "server/job_store.h"
+
+struct pg_conn;
+
+namespace tetflow::server {
+
+// Whether `store` names a PostgreSQL database: a postgresql:// or postgres:// URI, or a libpq
+// keyword/value connection string ("host=... dbname=...").
+bool IsPostgresConninfo(const std::string& store);
+
+class PostgresJobStore : public JobStore {
+ public:
+  // Meshes are stored as rows of this many bytes (bytea): a row stays far below PostgreSQL's
+  // 1 GiB field limit and a mesh of any size is written and read a chunk at a time.
+  static constexpr size_t kChunkBytes = size_t(1) << 20;
+  // The schema this build writes; a database with a newer one is refused.
+  static constexpr int kSchemaVersion = 1;
+
+  // Connects and creates or migrates the schema (under an advisory lock: servers starting
+  // together do it once). The error names the database (without its password).
+  static absl::StatusOr<std::unique_ptr<PostgresJobStore>> Open(const std::string& conninfo);
+  ~PostgresJobStore() override;
+
+  absl::StatusOr<StoredJob> CreateJob(const StoredJob& job, bool* created) override;
+  absl::StatusOr<StoredJob> GetJob(const std::string& job_id) override;
+  absl::StatusOr<StoredJob> FindByRequestId(const std::string& owner,
+                                            const std::string& request_id) override;
+  absl::Status UpdateJob(const StoredJob& job) override;
+  absl::Status AppendEvent(const v1::JobEvent& event, const StoredJob* job) override;
+  absl::StatusOr<std::vector<v1::JobEvent>> ReadEvents(const std::string& job_id,
+                                                        int64_t after_sequence,
+                                                        int limit) override;
+  absl::StatusOr<JobPage> ListJobs(const std::optional<std::string>& owner,
+                                   const std::vector<v1::JobState>& states,
+                                   const std::string& page_token, int page_size) override;
+  absl::Status DeleteJob(const std::string& job_id) override;
+  absl::Status PutBlob(const std::string& job_id, const std::string& name,
+                       const std::string& data) override;
+  absl::StatusOr<std::string> GetBlob(const std::string& job_id, const std::string& name) override;
+  absl::Status DeleteBlob(const std::string& job_id, const std::string& name) override;
+  absl::StatusOr<TenantUsage> Usage(const std::string& owner) override;
+  // Other servers may be between storing an input and its job row: only blobs older than an
+  // hour without a job are removed.
+  absl::StatusOr<int> RemoveUnreferencedBlobs() override;
+
+  bool shared() const override { return true; }
+  absl::StatusOr<std::string> ClaimNext(const std::string& server_id, absl::Duration lease) override;
+  absl::StatusOr<std::vector<HeldLease>> RenewLeases(const std::string& server_id,
+                                                     absl::Duration lease) override;
+  absl::StatusOr<std::vector<std::string>> ExpiredLeases() override;
+  absl::Status RequestCancel(const std::string& job_id) override;
+  absl::StatusOr<int64_t> CountQueued() override;
+
+  // The schema version stored in the database.
+  absl::StatusOr<int> SchemaVersion();
+
+ private:
+  class Result;
+  PostgresJobStore(pg_conn* conn, std::string where) : conn_(conn), where_(std::move(where)) {}
+  absl::Status Migrate();
+
+  std::mutex mu_;  // one connection, used by one thread at a time
+  pg_conn* conn_;
+  const std::string where_;  // the database, for messages
+};
+
+}  // namespace tetflow::server
