@@ -7,6 +7,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "core/mesh/cancellable_setup.h"
 #include "core/mesh/orientation.h"
 #include "core/quality/tet_quality.h"
 
@@ -37,7 +38,7 @@ absl::StatusOr<GeomContext> MakeGeomContext(SegmentedMesh& mesh, double feature_
     if (!s.ok()) return s.status();
     iface = std::move(*s);
   } else {
-    auto nb = BuildTetNeighbors(mesh);
+    auto nb = BuildTetNeighbors(mesh, nullptr, cancelled);
     if (!nb.ok()) return nb.status();
     if (stop()) return kCancelled();
     auto s = BuildInterfaceStructure(mesh, *nb, feature_angle_deg, cancelled);
@@ -73,7 +74,11 @@ bool GeomContext::Refresh() {
   interior_key.clear();
   interior_snapshot.clear();
   interior_settled.clear();
-  if (!surface_only) vt = BuildVertexTets(*mesh);
+  if (!surface_only) {
+    auto built = BuildVertexTets(*mesh, cancelled);
+    if (!built.ok()) return false;  // only when cancelled
+    vt = std::move(*built);
+  }
   if (cancelled && cancelled()) return false;
   vtri_offsets.assign(n + 1, 0);
   for (const Tri& t : iface.triangles)

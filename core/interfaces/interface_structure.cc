@@ -8,6 +8,7 @@
 
 #include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
+#include "core/mesh/cancellable_setup.h"
 
 namespace tetflow {
 namespace {
@@ -373,9 +374,10 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& 
     }
   }
   if (cancelled && cancelled()) return absl::CancelledError("BuildInterfaceStructure: cancelled");
-  const VertexTets vt = BuildVertexTets(mesh);
+  auto vt = BuildVertexTets(mesh, cancelled);
+  if (!vt.ok()) return vt.status();
   return BuildInterfaceFromTriangles(mesh.points.size(), mesh.points, std::move(tris), std::move(pairs),
-                                     std::move(ttet), &mesh, &vt, feature_angle_deg, cancelled);
+                                     std::move(ttet), &mesh, &*vt, feature_angle_deg, cancelled);
 }
 
 absl::StatusOr<InterfaceStructure> BuildSurfaceInterfaceStructure(const SegmentedMesh& mesh,

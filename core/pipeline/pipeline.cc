@@ -18,6 +18,7 @@
 #include "core/interfaces/interface_structure.h"
 #include "core/interfaces/staircase.h"
 #include "core/mesh/adjacency.h"
+#include "core/quality/cancellable_stats.h"
 #include "core/quality/tet_quality.h"
 #include "core/refinement/refinement.h"
 #include "core/topology/topology.h"
@@ -137,7 +138,9 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   std::vector<VertexClass> input_class = ctx.iface.vertex_class;
 
   ImproveResult result;
-  QualityStats stats = ComputeStats(mesh, surface_only ? nullptr : &neighbors);
+  auto initial = ComputeStats(mesh, surface_only ? nullptr : &neighbors, poll);
+  if (!initial.ok()) return absl::CancelledError("Improve: cancelled while setting up; the mesh is unchanged");
+  QualityStats stats = *std::move(initial);
   result.initial = stats;
   // h: the input mean edge length (tet edges; interface edges for surface-only meshes).
   if (surface_only) {

@@ -4,6 +4,7 @@
 
 #include "absl/container/inlined_vector.h"
 #include "absl/strings/str_format.h"
+#include "core/mesh/cancellable_setup.h"
 #include "core/quality/tet_quality.h"
 
 namespace tetflow::topology {
@@ -25,11 +26,13 @@ double Q(FlipMeasure m, const std::vector<Vec3>& p, const Tet& t) {
 
 }  // namespace
 
-absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh, FlipMeasure measure) {
+absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh, FlipMeasure measure,
+                                               const std::function<bool()>& cancelled) {
   if (mesh.labels.size() != mesh.tets.size())
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: mesh has %d tets but %d labels", mesh.tets.size(), mesh.labels.size()));
-  auto nb = BuildTetNeighbors(mesh);
+  auto nb = BuildTetNeighbors(mesh, nullptr, cancelled);
+  if (absl::IsCancelled(nb.status())) return nb.status();
   if (!nb.ok())
     return absl::InvalidArgumentError(
         absl::StrCat("topology: input mesh is not conforming: ", nb.status().message()));

@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -29,9 +30,11 @@ inline constexpr int kMaxCavity = 512;
 class MutableMesh {
  public:
   // Builds the adjacency of `mesh` (one global match, the only one). quality(t) caches
-  // `measure` of every tet.
+  // `measure` of every tet. `cancelled` (may be empty) is polled by the face matching:
+  // CANCELLED when it answers true.
   static absl::StatusOr<MutableMesh> Build(const SegmentedMesh& mesh,
-                                           FlipMeasure measure = FlipMeasure::kQDihedral);
+                                           FlipMeasure measure = FlipMeasure::kQDihedral,
+                                           const std::function<bool()>& cancelled = nullptr);
 
   const std::vector<Vec3>& points() const { return *points_; }
   int32_t num_slots() const { return static_cast<int32_t>(tets_.size()); }

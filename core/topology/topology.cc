@@ -60,7 +60,8 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   };
   auto t0 = Clock::now();
   auto built = topology::MutableMesh::Build(
-      mesh, options.dihedral_measure ? topology::FlipMeasure::kQDihedral : topology::FlipMeasure::kQ);
+      mesh, options.dihedral_measure ? topology::FlipMeasure::kQDihedral : topology::FlipMeasure::kQ,
+      cancelled);
   if (!built.ok()) return built.status();
   topology::MutableMesh& m = *built;
   if (options.flip_and_smooth_threshold > 0) m.EnableVertexMoves(&mesh.points);

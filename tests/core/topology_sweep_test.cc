@@ -12,6 +12,7 @@
 #include "core/mesh/adjacency.h"
 #include "core/quality/tet_quality.h"
 #include "core/topology/invariants.h"
+#include "core/topology/mutable_mesh.h"
 #include "core/topology/topology.h"
 #include "support/test_support.h"
 
@@ -132,8 +133,13 @@ TEST(TopologySweep, CancelledLeavesAValidMesh) {
   SegmentedMesh m = PerturbedGrid(0.3, 11);
   const SegmentedMesh before = m;
   const InterfaceStructure iface = Iface(m);
+  // The first poll of the sweeps: after those of the face matching in MutableMesh::Build.
+  int build_polls = 0;
+  ASSERT_TRUE(topology::MutableMesh::Build(m, topology::FlipMeasure::kQDihedral,
+                                           [&] { return ++build_polls < 0; })
+                  .ok());
   int polls = 0;
-  auto r = ImproveTopology(m, iface, TopologyOptions{}, [&] { return ++polls > 1; });
+  auto r = ImproveTopology(m, iface, TopologyOptions{}, [&] { return ++polls > build_polls + 1; });
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), absl::StatusCode::kCancelled) << r.status();
   EXPECT_NE(std::string(r.status().message()).find("pass 1"), std::string::npos) << r.status();
