@@ -8,6 +8,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_format.h"
 #include "core/mesh/adjacency.h"
+#include "core/mesh/cancellable_setup.h"
 #include "core/mesh/orientation.h"
 
 namespace tetflow {
@@ -125,7 +126,8 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
   // Face matching on the file's vertex order (it does not depend on orientation): a face shared
   // by 3+ tets or a duplicate tet is a mesh no step can work on, refused here with the tets.
   FaceMatchError fe;
-  auto nb = BuildTetNeighbors(mesh, &fe);
+  auto nb = BuildTetNeighbors(mesh, &fe, options.cancelled);
+  if (absl::IsCancelled(nb.status())) return nb.status();
   if (!nb.ok()) {
     std::string msg(nb.status().message());
     if (!fe.tets.empty() && where) {

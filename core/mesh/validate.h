@@ -23,6 +23,8 @@ struct ValidateOptions {
   // inverted tets are kept in the consistent orientation, so with negative volume (and zero-
   // volume tets are accepted too). Off by default: a tangled mesh is an input error.
   bool allow_tangled = false;
+  // Polled by the face matching (may be empty): CANCELLED when it answers true.
+  std::function<bool()> cancelled;
 };
 
 struct ValidateReport {
