@@ -146,7 +146,8 @@ absl::Status MeshAssembler::Add(const v1::MeshChunk& c) {
 }
 
 absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
-                                                    std::string* format_name) {
+                                                    std::string* format_name,
+                                                    const std::function<bool()>& cancelled) {
   const bool file = h.encoding() == v1::MESH_ENCODING_FILE;
   // A tangled mesh is refused at submit unless the job asks for untangling.
   bool untangle = false;
@@ -162,6 +163,7 @@ absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
     if (file_data_.empty()) return absl::InvalidArgumentError("no file_data received");
     ReadOptions ro;
     ro.validate.allow_tangled = untangle;
+    ro.validate.cancelled = cancelled;
     if (!h.format().empty()) {
       auto f = ParseFormatName(h.format());
       if (!f.ok()) return absl::InvalidArgumentError(absl::StrCat("header.format: ", f.status().message()));
@@ -176,7 +178,7 @@ absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
     auto m = ReadMeshFromBytes(file_data_, name, ro, &rep);
     std::string().swap(file_data_);
     if (!m.ok()) {
-      if (absl::IsResourceExhausted(m.status())) return m.status();
+      if (absl::IsResourceExhausted(m.status()) || absl::IsCancelled(m.status())) return m.status();
       return absl::InvalidArgumentError(m.status().message());
     }
     *format_name = FormatName(rep.format);
@@ -222,9 +224,11 @@ absl::StatusOr<SegmentedMesh> MeshAssembler::Finish(const v1::SubmitHeader& h,
   ValidateReport rep;
   ValidateOptions vo = ReadOptions{}.validate;
   vo.allow_tangled = untangle;
+  vo.cancelled = cancelled;
   absl::Status s = ValidateAndOrient(
       m, vo,
       [](size_t t) { return absl::StrCat("tet_vertices[", 4 * t, "..", 4 * t + 3, "]"); }, &rep);
+  if (absl::IsCancelled(s)) return s;
   if (!s.ok()) return absl::InvalidArgumentError(absl::StrCat("arrays: ", s.message()));
   return m;
 }

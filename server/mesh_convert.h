@@ -38,7 +38,9 @@ class MeshAssembler {
   int64_t bytes() const { return bytes_; }
   // Parses (file) or checks (arrays) and orients the mesh. INVALID_ARGUMENT naming the file or
   // array, the line/index and the problem. *format_name: "arrays" or the file format.
-  absl::StatusOr<SegmentedMesh> Finish(const v1::SubmitHeader& header, std::string* format_name);
+  // `cancelled` (may be empty) is polled by the validation's face matching: CANCELLED then.
+  absl::StatusOr<SegmentedMesh> Finish(const v1::SubmitHeader& header, std::string* format_name,
+                                       const std::function<bool()>& cancelled = nullptr);
 
  private:
   int64_t max_bytes_;

@@ -154,7 +154,8 @@ grpc::Status TetflowService::SubmitJobImpl(grpc::ServerContext* ctx,
                                      " (the server's submit idle limit); the submit was cancelled"));
   if (ctx->IsCancelled()) return grpc::Status(grpc::CANCELLED, "client cancelled the submit");
   std::string format;
-  auto mesh = assembler.Finish(header, &format);
+  // A client that goes away (or whose deadline passes) while its mesh is checked stops the check.
+  auto mesh = assembler.Finish(header, &format, [ctx] { return ctx->IsCancelled(); });
   if (!mesh.ok()) return ToGrpc(mesh.status());
 
   StoredJob job;

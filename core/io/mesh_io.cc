@@ -132,6 +132,7 @@ absl::StatusOr<SegmentedMesh> Finish(ParsedMesh& p, const std::string& path, siz
     absl::Status s = ValidateAndOrient(p.mesh, options.validate, where, &vr,
                                        options.keep_neighbors && report ? &report->neighbors
                                                                         : nullptr);
+    if (absl::IsCancelled(s)) return absl::CancelledError(absl::StrCat(path, ": ", s.message()));
     if (!s.ok()) {
       std::string at;
       if (first && *first < p.tet_where.size()) {
