@@ -38,7 +38,10 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
 // vertices by mu_p g_i (g_i the volume gradient (1/6) sum N_t at vertex i), which moves volume
 // mu_p sum |g_i|^2 from lo to hi; the mu_p are the minimum-norm solution of the label balance.
 // Returns the number of correction moves refused by the guard.
-int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>& target, int rounds);
+// `acceptance`: kRelaxed for the small moves between fairing iterations; kFloor where the worst
+// tets must not get worse (the last step of the pipeline).
+int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>& target, int rounds,
+                              Acceptance acceptance = Acceptance::kRelaxed);
 
 struct InteriorOptions {
   int iterations = 4;               // sweeps over the active vertices

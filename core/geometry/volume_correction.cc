@@ -8,7 +8,8 @@
 
 namespace tetflow {
 
-int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>& target, int rounds) {
+int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>& target, int rounds,
+                              Acceptance acceptance) {
   if (ctx.surface_only) return 0;
   auto& pts = ctx.mesh->points;
   const size_t n = pts.size();
@@ -57,7 +58,7 @@ int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>&
     for (size_t v = 0; v < n; ++v) want[v] = vpatch[v] >= 0 && mu[vpatch[v]] != 0;
     ForEachColoured(ctx, [&](int32_t v) { return want[v] != 0; },
                     [&](int32_t v) {
-                      ok[v] = TryMove(ctx, v, mu[vpatch[v]] * g[v], Constraint::kBound, Acceptance::kRelaxed, 3) > 0;
+                      ok[v] = TryMove(ctx, v, mu[vpatch[v]] * g[v], Constraint::kBound, acceptance, 3) > 0;
                     });
     for (size_t v = 0; v < n; ++v)
       if (want[v] && !ok[v]) ++refused;

@@ -437,6 +437,17 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     po.iterations = 8;
     run_step("polish", result.iterations, [&] { return InteriorSmoothing(ctx, po); });
   }
+  // Last: every label's volume back to the input's. The topology step's interface operations and
+  // the sliding of interface vertices spend the volume budget; the patches are shifted back, and
+  // no move may lower the worst tet around it below min(its Q, the floor).
+  if (ok && !surface_only && options.final_volume_correction && !ctx.cancelled())
+    run_step("volume_correction", std::max(1, result.iterations), [&] {
+      StepOutcome vo;
+      const std::vector<Vec3> before = mesh.points;
+      vo.counters["moves_refused"] = LabelVolumeCorrection(ctx, input_volume, 5, Acceptance::kFloor);
+      vo.max_displacement = MaxDisplacement(before, mesh.points);
+      return vo;
+    });
   if (ctx.cancelled()) return absl::CancelledError("Improve: cancelled; the mesh is valid but partly improved");
   // Where the worst tets are: the classes of the vertices of the 50 worst (diagnostics).
   StepOutcome diag;

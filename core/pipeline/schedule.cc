@@ -36,6 +36,7 @@ std::vector<PlannedStep> PlannedSchedule(const ImproveOptions& o, bool surface_o
       s.push_back({"volume_correction", last});
     }
   if (!surface_only && o.polish && o.topology && o.interior_smoothing) s.push_back({"polish", std::max(1, last)});
+  if (!surface_only && o.final_volume_correction) s.push_back({"volume_correction", std::max(1, last)});
   s.push_back({"final", std::max(1, last)});
   return s;
 }

@@ -5,7 +5,9 @@
 #include <cmath>
 #include <random>
 
+#include "core/geometry/move_guard.h"
 #include "core/geometry/original_interface.h"
+#include "core/geometry/steps.h"
 #include "core/geometry/tet_measure.h"
 #include "core/interfaces/interface_structure.h"
 #include "core/mesh/example_meshes.h"
@@ -52,8 +54,10 @@ TEST(Improve, ReportsEveryStepInThePapersOrder) {
   ASSERT_TRUE(r.ok()) << r.status();
   const std::vector<std::string> round = {"curve_fairing", "curve_regularization", "patch_fairing",
                                           "patch_regularization", "interior_smoothing"};
-  ASSERT_EQ(reports.size(), 2 + 2 * round.size());  // no polish without the topology step
+  // No polish without the topology step; the volume correction comes last.
+  ASSERT_EQ(reports.size(), 3 + 2 * round.size());
   EXPECT_EQ(reports.front().step, "input");
+  EXPECT_EQ(reports[reports.size() - 2].step, "volume_correction");
   EXPECT_EQ(reports.back().step, "final");
   for (size_t k = 0; k < 2 * round.size(); ++k) {
     const StepReport& s = reports[1 + k];
@@ -133,6 +137,42 @@ TEST(Improve, PolishRaisesTheWorstOfQAndDihedralsAndOnlyTouchesVerticesOfPoorTet
   }
   EXPECT_GT(moved, 0) << "the polish found nothing to do on a squashed grid";
   EXPECT_EQ(far_moved, 0);
+}
+
+// The last step's correction (kFloor acceptance) gives every label its volume back: the
+// interface plane x = 3 of a two-label grid is pushed by 0.05 (label 1 grows by 1.7 %), and the
+// correction moves it back, measured with TetVolume, without lowering the worst Q.
+TEST(VolumeCorrection, GivesEveryLabelItsVolumeBackWithoutLoweringTheWorstTet) {
+  const int n = 6;
+  SegmentedMesh m = testing::CubeGrid(n, [](int i, int, int) { return i < 3 ? 1 : 2; });
+  std::map<int32_t, double> v0;
+  for (size_t t = 0; t < m.tets.size(); ++t) v0[m.labels[t]] += TetVolume(m, t);
+  auto made = MakeGeomContext(m, 45, 0.3, 0.0, 2);
+  ASSERT_TRUE(made.ok()) << made.status();
+  GeomContext ctx = std::move(*made);
+  ctx.mesh = &m;
+  int pushed = 0;
+  for (size_t v = 0; v < m.points.size(); ++v)
+    if (ctx.iface.vertex_class[v] == VertexClass::kSurface && m.points[v].x() == 3) {
+      m.points[v].x() += 0.05;
+      ++pushed;
+    }
+  ASSERT_EQ(pushed, (n - 1) * (n - 1));
+  double q_before = 1;
+  for (size_t t = 0; t < m.tets.size(); ++t) q_before = std::min(q_before, TetQ(m, t));
+  auto drift = [&] {
+    std::map<int32_t, double> v1;
+    for (size_t t = 0; t < m.tets.size(); ++t) v1[m.labels[t]] += TetVolume(m, t);
+    double w = 0;
+    for (auto [l, v] : v0) w = std::max(w, std::abs(v1[l] - v) / v);
+    return w;
+  };
+  ASSERT_GT(drift(), 1e-2);
+  LabelVolumeCorrection(ctx, v0, 5, Acceptance::kFloor);
+  EXPECT_LT(drift(), 1e-9);
+  double q_after = 1;
+  for (size_t t = 0; t < m.tets.size(); ++t) q_after = std::min(q_after, TetQ(m, t));
+  EXPECT_GE(q_after, q_before - 1e-12);
 }
 
 TEST(Improve, FairsAStaircaseBallAndKeepsItsVolume) {

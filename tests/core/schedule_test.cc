@@ -112,10 +112,13 @@ TEST(ProgressEstimate, AnEarlyStopSkipsTheRestOfTheRounds) {
   EXPECT_EQ(est.steps_done(), 2);
   const double left_in_round_1 = est.remaining_seconds();
   EXPECT_GT(left_in_round_1, 0);
-  // Stalled after round 1: the engine goes on with the polish, numbered as round 1.
+  // Stalled after round 1: the engine goes on with the polish and the final volume correction,
+  // numbered as round 1.
   est.Observe("polish", 1, 1.0, 3.0, {}, false);
-  EXPECT_EQ(est.steps_done(), planned - 1);
+  EXPECT_EQ(est.steps_done(), planned - 2);
   EXPECT_LT(est.remaining_seconds(), left_in_round_1);
+  est.Observe("volume_correction", 1, 0.1, 3.1, {}, false);
+  EXPECT_EQ(est.steps_done(), planned - 1);
   est.Observe("final", 3, 0, 3.0, {}, false);
   EXPECT_EQ(est.fraction(), 1.0);
 }

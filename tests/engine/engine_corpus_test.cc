@@ -30,6 +30,8 @@ using testing::InterfaceDistanceOverH;
 // interfaces within max_interface_distance input mean edge lengths).
 constexpr double kMaxVolumeChange = 1e-3;
 constexpr double kMaxInterfaceDistance = 0.3;
+// What the final volume correction holds every label's volume to (Engine IV's target).
+constexpr double kVolumeKept = 1e-4;
 
 // Quality floors: the independent checker's figures on default Improve() output when this test
 // was written (beside the cases), less a margin (Q about 0.02, dihedral angles 1.5 degrees, at
@@ -80,7 +82,8 @@ void JudgeDefaultImprove(const SegmentedMesh& input, const std::string& name, co
   for (const auto& [label, v0] : before.label_volume) {
     ASSERT_TRUE(after.label_volume.count(label)) << name << ": label " << label << " vanished";
     const double change = std::abs(after.label_volume.at(label) - v0) / v0;
-    EXPECT_LE(change, kMaxVolumeChange) << name << ": label " << label << " volume " << v0 << " -> "
+    // The last step (final_volume_correction) gives the volume back: far inside the budget.
+    EXPECT_LE(change, kVolumeKept) << name << ": label " << label << " volume " << v0 << " -> "
                                         << after.label_volume.at(label);
   }
   EXPECT_TRUE(after.patches == before.patches)
