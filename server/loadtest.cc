@@ -1,6 +1,8 @@
 // tetflow-loadtest: N concurrent small jobs with M watchers each against an in-process server
-// on loopback (or --target ADDR). Checks that every watcher got every event (dense sequence,
-// ending in SUCCEEDED) and prints throughput, latency and memory figures. Not a test: a command.
+// on loopback (or --target ADDR), or against --servers in-process servers sharing one
+// PostgreSQL --store (each job submitted to one server and watched on the others). Checks that
+// every watcher got every event (dense sequence, ending in SUCCEEDED) and prints throughput,
+// event latency (stored -> received) and memory figures. Not a test: a command.
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -16,6 +18,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include <grpcpp/grpcpp.h>
 
 #include "core/mesh/example_meshes.h"
@@ -31,6 +34,9 @@ ABSL_FLAG(int, rounds, 3, "rounds (memory is sampled after each)");
 ABSL_FLAG(int, grid, 3, "each job's mesh: CubeGrid(n), 6 n^3 tets");
 ABSL_FLAG(int, max_running, 2, "server: concurrent jobs");
 ABSL_FLAG(std::string, target, "", "existing server to load (default: start one in-process)");
+ABSL_FLAG(std::string, store, "",
+          "PostgreSQL conninfo for the in-process servers (default: SQLite in a temporary directory)");
+ABSL_FLAG(int, servers, 1, "in-process servers; more than one needs --store (they share its queue)");
 ABSL_FLAG(std::string, iterations, "1", "engine outer_iterations per job");
 ABSL_FLAG(int, big_grid, 0,
           "instead of the load: submit one CubeGrid(n) mesh (n=80: 3.07 M tets) in 1 MiB chunks, "
@@ -68,14 +74,22 @@ int main(int argc, char** argv) {
   const int n_jobs = absl::GetFlag(FLAGS_jobs), n_watch = absl::GetFlag(FLAGS_watchers);
   const std::map<std::string, std::string> job_options = {
       {"outer_iterations", absl::GetFlag(FLAGS_iterations)}, {"threads", std::string(1, '1')}};
-  std::unique_ptr<tetflow::server::TetflowServer> server;
-  std::string address = absl::GetFlag(FLAGS_target);
+  std::vector<std::unique_ptr<tetflow::server::TetflowServer>> servers;
+  std::vector<std::string> addresses;
+  if (!absl::GetFlag(FLAGS_target).empty()) addresses.push_back(absl::GetFlag(FLAGS_target));
   char tmpl[] = "/tmp/tetflow-loadtest-XXXXXX";
   const std::string data = mkdtemp(tmpl) ? std::string(tmpl) : std::string("/tmp/tetflow-loadtest");
-  if (address.empty()) {
+  const std::string store = absl::GetFlag(FLAGS_store);
+  const int n_servers = std::max(1, absl::GetFlag(FLAGS_servers));
+  if (n_servers > 1 && store.empty()) {
+    std::fprintf(stderr, "tetflow-loadtest: --servers > 1 needs --store (a shared PostgreSQL store)\n");
+    return 2;
+  }
+  for (int i = 0; absl::GetFlag(FLAGS_target).empty() && i < n_servers; ++i) {
     tetflow::server::ServerConfig c;
     c.listen = "127.0.0.1:0";
     c.data_dir = data;
+    c.store = store;
     c.jobs.max_running = absl::GetFlag(FLAGS_max_running);
     c.jobs.max_queued = std::max(64, n_jobs * 2);
     c.jobs.log = false;
@@ -84,13 +98,16 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "tetflow-loadtest: %s\n", s.status().ToString().c_str());
       return 1;
     }
-    server = *std::move(s);
-    address = server->address();
+    servers.push_back(*std::move(s));
+    addresses.push_back(servers.back()->address());
   }
   grpc::ChannelArguments ca;
   ca.SetMaxReceiveMessageSize(16 << 20);
-  auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), ca);
-  auto stub = Tetflow::NewStub(channel);
+  std::vector<std::unique_ptr<Tetflow::Stub>> stubs;
+  for (const std::string& a : addresses)
+    stubs.push_back(Tetflow::NewStub(grpc::CreateCustomChannel(a, grpc::InsecureChannelCredentials(), ca)));
+  Tetflow::Stub* const stub = stubs[0].get();
+  const std::string address = absl::StrJoin(addresses, ",");
   const tetflow::SegmentedMesh mesh = Grid(absl::GetFlag(FLAGS_grid));
   std::vector<v1::MeshChunk> chunks;
   tetflow::server::ForEachArrayChunk(mesh, 256 << 10, [&](const v1::MeshChunk& c) {
@@ -126,14 +143,14 @@ int main(int argc, char** argv) {
     dr.set_job_id(job.job_id());
     v1::DeleteJobResponse dresp;
     if (st.ok()) stub->DeleteJob(&dc, dr, &dresp);
-    if (server) server->Shutdown(absl::ZeroDuration());
+    for (auto& s : servers) s->Shutdown(absl::ZeroDuration());
     return st.ok() ? 0 : 1;
   }
   const long rss0 = RssKb("VmRSS:");
   bool all_ok = true;
   for (int round = 1; round <= absl::GetFlag(FLAGS_rounds); ++round) {
     std::mutex mu;
-    std::vector<double> submit_ms, job_s, first_event_ms;
+    std::vector<double> submit_ms, job_s, first_event_ms, event_ms;
     std::atomic<int64_t> events{0};
     std::atomic<int> bad_watchers{0}, failed_jobs{0};
     const auto t0 = Clock::now();
@@ -143,7 +160,7 @@ int main(int argc, char** argv) {
         const auto s0 = Clock::now();
         grpc::ClientContext ctx;
         v1::Job job;
-        auto w = stub->SubmitJob(&ctx, &job);
+        auto w = stubs[size_t(j) % stubs.size()]->SubmitJob(&ctx, &job);
         v1::SubmitJobRequest r;
         r.mutable_header()->set_request_id(absl::StrCat("load-", round, "-", j, "-", data));
         r.mutable_header()->mutable_options()->insert(job_options.begin(), job_options.end());
@@ -167,11 +184,18 @@ int main(int argc, char** argv) {
             grpc::ClientContext wc;
             v1::WatchJobRequest req;
             req.set_job_id(job.job_id());
-            auto rd = stub->WatchJob(&wc, req);
+            // On the other servers when there are several: their events cross the database.
+            auto rd = stubs[size_t(j + 1 + k) % stubs.size()]->WatchJob(&wc, req);
             v1::JobEvent e;
             int64_t expect = 1;
             bool dense = true, terminal_ok = false;
+            std::vector<double> lat;
             while (rd->Read(&e)) {
+              // Stored (the server's clock) -> received here (the same machine's clock).
+              const double stored = double(e.time().seconds()) * 1e3 + e.time().nanos() / 1e6;
+              const double now = std::chrono::duration<double, std::milli>(
+                                     std::chrono::system_clock::now().time_since_epoch()).count();
+              if (expect > 1) lat.push_back(now - stored);  // the first may be a replay
               if (expect == 1 && k == 0) {
                 std::lock_guard<std::mutex> l(mu);
                 first_event_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s0).count());
@@ -180,6 +204,10 @@ int main(int argc, char** argv) {
               terminal_ok = e.has_state_change() && e.state_change().state() == v1::SUCCEEDED;
             }
             grpc::Status ws_st = rd->Finish();
+            {
+              std::lock_guard<std::mutex> l(mu);
+              event_ms.insert(event_ms.end(), lat.begin(), lat.end());
+            }
             counts[k] = expect - 1;
             if (!ws_st.ok() || !dense || !terminal_ok) ++bad_watchers;
           });
@@ -196,10 +224,12 @@ int main(int argc, char** argv) {
     const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
     std::printf(
         "round %d: %d jobs in %.2f s = %.2f jobs/s; events delivered %lld (%.0f/s); "
-        "submit ms p50 %.1f p99 %.1f; first event ms p50 %.1f; job s p50 %.2f p99 %.2f max %.2f; "
+        "submit ms p50 %.1f p99 %.1f; first event ms p50 %.1f; event latency ms p50 %.1f p99 %.1f; "
+        "job s p50 %.2f p99 %.2f max %.2f; "
         "bad watchers %d, failed jobs %d; RSS %ld kB (peak %ld kB)\n",
         round, n_jobs, wall, n_jobs / wall, (long long)events.load(), events.load() / wall,
-        Pct(submit_ms, 0.5), Pct(submit_ms, 0.99), Pct(first_event_ms, 0.5), Pct(job_s, 0.5),
+        Pct(submit_ms, 0.5), Pct(submit_ms, 0.99), Pct(first_event_ms, 0.5), Pct(event_ms, 0.5),
+        Pct(event_ms, 0.99), Pct(job_s, 0.5),
         Pct(job_s, 0.99), Pct(job_s, 1.0), bad_watchers.load(), failed_jobs.load(), RssKb("VmRSS:"),
         RssKb("VmHWM:"));
     std::fflush(stdout);
@@ -207,8 +237,8 @@ int main(int argc, char** argv) {
   }
   std::printf("RSS start %ld kB, end %ld kB; %s\n", rss0, RssKb("VmRSS:"),
               all_ok ? "every watcher received every event" : "SOME EVENTS OR JOBS WERE LOST");
-  if (server) server->Shutdown(absl::ZeroDuration());
-  server.reset();
+  for (auto& s : servers) s->Shutdown(absl::ZeroDuration());
+  servers.clear();
   if (absl::GetFlag(FLAGS_target).empty()) std::filesystem::remove_all(data);
   return all_ok ? 0 : 1;
 }

@@ -110,28 +110,70 @@ class PostgresJobStore::Result {
   PGresult* r_;
 };
 
-absl::StatusOr<std::unique_ptr<PostgresJobStore>> PostgresJobStore::Open(const std::string& conninfo) {
+namespace {
+
+absl::StatusOr<pg_conn*> Connect(const std::string& conninfo) {
   // connect_timeout first: the connection string given may override it.
   const char* keys[] = {"connect_timeout", "application_name", "dbname", nullptr};
   const char* values[] = {"10", "tetflow-server", conninfo.c_str(), nullptr};
   pg_conn* conn = PQconnectdbParams(keys, values, /*expand_dbname=*/1);
   if (conn == nullptr) return absl::ResourceExhaustedError("PostgreSQL job store: out of memory");
   if (PQstatus(conn) != CONNECTION_OK) {
-    std::string msg = absl::StripTrailingAsciiWhitespace(PQerrorMessage(conn)).data();
+    std::string msg(absl::StripTrailingAsciiWhitespace(PQerrorMessage(conn)));
     PQfinish(conn);
     return absl::UnavailableError(absl::StrCat("PostgreSQL job store: cannot connect: ", msg));
   }
+  return conn;
+}
+
+}  // namespace
+
+class PostgresJobStore::Borrowed {
+ public:
+  explicit Borrowed(PostgresJobStore* s) : s_(s) {
+    std::unique_lock<std::mutex> lock(s_->pool_mu_);
+    s_->pool_cv_.wait(lock, [&] { return !s_->idle_.empty(); });
+    c_ = s_->idle_.back();
+    s_->idle_.pop_back();
+  }
+  ~Borrowed() {
+    std::lock_guard<std::mutex> lock(s_->pool_mu_);
+    s_->idle_.push_back(c_);
+    s_->pool_cv_.notify_one();
+  }
+  Borrowed(const Borrowed&) = delete;
+  Borrowed& operator=(const Borrowed&) = delete;
+  pg_conn* get() const { return c_; }
+
+ private:
+  PostgresJobStore* s_;
+  pg_conn* c_;
+};
+
+absl::StatusOr<std::unique_ptr<PostgresJobStore>> PostgresJobStore::Open(const std::string& conninfo,
+                                                                         int connections) {
+  auto first = Connect(conninfo);
+  if (!first.ok()) return first.status();
+  pg_conn* conn = *first;
   const char* host = PQhost(conn);
   std::string where = absl::StrCat("PostgreSQL database '", PQdb(conn), "' on ",
                                    host && host[0] == '/' ? absl::StrCat("socket ", host)
                                                           : absl::StrCat(host ? host : "?", ":", PQport(conn)));
-  std::unique_ptr<PostgresJobStore> s(new PostgresJobStore(conn, std::move(where)));
-  std::lock_guard<std::mutex> lock(s->mu_);
-  if (absl::Status m = s->Migrate(); !m.ok()) return m;
+  std::unique_ptr<PostgresJobStore> s(new PostgresJobStore(std::move(where)));
+  s->all_.push_back(conn);
+  if (absl::Status m = s->Migrate(conn); !m.ok()) return m;
+  for (int i = 1; i < std::max(1, connections); ++i) {
+    auto c = Connect(conninfo);
+    if (!c.ok()) return c.status();
+    s->all_.push_back(*c);
+  }
+  s->idle_ = s->all_;
   return s;
 }
 
-PostgresJobStore::~PostgresJobStore() { PQfinish(conn_); }
+PostgresJobStore::~PostgresJobStore() {
+  for (pg_conn* c : all_) PQfinish(c);
+}
 
 namespace {
 
@@ -175,7 +217,7 @@ absl::StatusOr<PGresult*> Exec(pg_conn* conn, const std::string& where, const ch
   if (!var##_r.ok()) return var##_r.status();                             \
   Result var(*var##_r)
 
-absl::Status PostgresJobStore::Migrate() {
+absl::Status PostgresJobStore::Migrate(pg_conn* conn_) {
   auto step = [&](const char* what, const char* sql, std::vector<Param> p = {}) -> absl::Status {
     auto r = Exec(conn_, where_, what, sql, p);
     if (!r.ok()) return r.status();
@@ -217,13 +259,15 @@ absl::Status PostgresJobStore::Migrate() {
 }
 
 absl::StatusOr<int> PostgresJobStore::SchemaVersion() {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(r, "schema version", "SELECT max(version)::bigint FROM tetflow_schema");
   return r.null(0, 0) ? 0 : int(r.int64(0, 0));
 }
 
 absl::StatusOr<StoredJob> PostgresJobStore::CreateJob(const StoredJob& job, bool* created) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   *created = false;
   // Held by "submitting" until the submit event is stored (which clears the lease): no server
   // claims a job whose first event is still being written. A submitter that dies there leaves
@@ -249,7 +293,8 @@ absl::StatusOr<StoredJob> PostgresJobStore::CreateJob(const StoredJob& job, bool
 }
 
 absl::StatusOr<StoredJob> PostgresJobStore::GetJob(const std::string& job_id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "get job", "SELECT owner, data, fingerprint FROM jobs WHERE job_id = $1::text", Bin(job_id));
   if (q.rows() == 0) return absl::NotFoundError(absl::StrCat("job '", job_id, "' not found"));
   return q.job(0, 0);
@@ -257,7 +302,8 @@ absl::StatusOr<StoredJob> PostgresJobStore::GetJob(const std::string& job_id) {
 
 absl::StatusOr<StoredJob> PostgresJobStore::FindByRequestId(const std::string& owner,
                                                             const std::string& request_id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "find job",
                  "SELECT owner, data, fingerprint FROM jobs WHERE owner = $1::text AND request_id = $2::text",
                  Bin(owner), Bin(request_id));
@@ -266,7 +312,8 @@ absl::StatusOr<StoredJob> PostgresJobStore::FindByRequestId(const std::string& o
 }
 
 absl::Status PostgresJobStore::UpdateJob(const StoredJob& job) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(up, "update job",
                  "UPDATE jobs SET state = $2::integer, data = $3::bytea WHERE job_id = $1::text RETURNING job_id",
                  Bin(job.job.job_id()), Num(job.job.state()), Bin(job.job.SerializeAsString()));
@@ -276,7 +323,8 @@ absl::Status PostgresJobStore::UpdateJob(const StoredJob& job) {
 }
 
 absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const StoredJob* job) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   absl::StatusOr<PGresult*> r;
   if (job == nullptr) {
     r = Exec(conn_, where_, "insert event",
@@ -314,7 +362,8 @@ absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const Stor
 
 absl::StatusOr<std::vector<v1::JobEvent>> PostgresJobStore::ReadEvents(const std::string& job_id,
                                                                         int64_t after_sequence, int limit) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "read events",
                  "SELECT data FROM events WHERE job_id = $1::text AND seq > $2::bigint ORDER BY seq LIMIT $3::bigint",
                  Bin(job_id), Num(after_sequence), Num(limit));
@@ -329,7 +378,8 @@ absl::StatusOr<JobPage> PostgresJobStore::ListJobs(const std::optional<std::stri
                                                    const std::string& page_token, int page_size) {
   // As in the SQLite store: a page token is the last job of the previous page (web-safe base64
   // of its id), resolved within the caller's own jobs.
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   int64_t after = 0;
   if (!page_token.empty()) {
     std::string last_id;
@@ -374,7 +424,8 @@ absl::StatusOr<JobPage> PostgresJobStore::ListJobs(const std::optional<std::stri
 }
 
 absl::Status PostgresJobStore::DeleteJob(const std::string& job_id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   // Events go with the job (ON DELETE CASCADE); blobs in the same statement.
   TETFLOW_PG_RUN(d, "delete job",
                  "WITH b AS (DELETE FROM blobs WHERE job_id = $1::text) DELETE FROM jobs WHERE job_id = $1::text",
@@ -386,7 +437,8 @@ absl::Status PostgresJobStore::PutBlob(const std::string& job_id, const std::str
                                        const std::string& data) {
   if (!SafeName(job_id) || !SafeName(name))
     return absl::InvalidArgumentError(absl::StrCat("bad blob name '", job_id, "/", name, "'"));
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   auto step = [&](const char* what, const char* sql, std::vector<Param> p) -> absl::Status {
     auto r = Exec(conn_, where_, what, sql, p);
     if (!r.ok()) return r.status();
@@ -422,7 +474,8 @@ absl::Status PostgresJobStore::PutBlob(const std::string& job_id, const std::str
 absl::StatusOr<std::string> PostgresJobStore::GetBlob(const std::string& job_id, const std::string& name) {
   if (!SafeName(job_id) || !SafeName(name))
     return absl::InvalidArgumentError(absl::StrCat("bad blob name '", job_id, "/", name, "'"));
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "read mesh",
                  "SELECT data, chunk::bigint FROM blobs WHERE job_id = $1::text AND name = $2::text ORDER BY chunk",
                  Bin(job_id), Bin(name));
@@ -437,14 +490,16 @@ absl::StatusOr<std::string> PostgresJobStore::GetBlob(const std::string& job_id,
 }
 
 absl::Status PostgresJobStore::DeleteBlob(const std::string& job_id, const std::string& name) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(d, "delete mesh", "DELETE FROM blobs WHERE job_id = $1::text AND name = $2::text", Bin(job_id),
                  Bin(name));
   return absl::OkStatus();
 }
 
 absl::StatusOr<TenantUsage> PostgresJobStore::Usage(const std::string& owner) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "usage",
                  "SELECT count(*)::bigint, (count(*) FILTER (WHERE state IN ($2::integer, $3::integer)))::bigint, "
                  "(SELECT coalesce(sum(octet_length(b.data)), 0)::bigint FROM blobs b "
@@ -459,7 +514,8 @@ absl::StatusOr<TenantUsage> PostgresJobStore::Usage(const std::string& owner) {
 }
 
 absl::StatusOr<int> PostgresJobStore::RemoveUnreferencedBlobs() {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(d, "removing unreferenced meshes",
                  "WITH d AS (DELETE FROM blobs b WHERE b.created < now() - interval '1 hour' AND NOT EXISTS "
                  "(SELECT 1 FROM jobs j WHERE j.job_id = b.job_id) RETURNING b.job_id) "
@@ -468,7 +524,8 @@ absl::StatusOr<int> PostgresJobStore::RemoveUnreferencedBlobs() {
 }
 
 absl::StatusOr<std::string> PostgresJobStore::ClaimNext(const std::string& server_id, absl::Duration lease) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   // SKIP LOCKED: servers claiming at once take different jobs instead of queueing on one row.
   TETFLOW_PG_RUN(q, "claim a job",
                  "UPDATE jobs SET lease_owner = $1::text, lease_expires = now() + $2::bigint * interval '1 millisecond' "
@@ -481,7 +538,8 @@ absl::StatusOr<std::string> PostgresJobStore::ClaimNext(const std::string& serve
 
 absl::StatusOr<std::vector<HeldLease>> PostgresJobStore::RenewLeases(const std::string& server_id,
                                                                      absl::Duration lease) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "renew leases",
                  "UPDATE jobs SET lease_expires = now() + $2::bigint * interval '1 millisecond' "
                  "WHERE lease_owner = $1::text AND state IN ($3::integer, $4::integer) "
@@ -493,7 +551,8 @@ absl::StatusOr<std::vector<HeldLease>> PostgresJobStore::RenewLeases(const std::
 }
 
 absl::StatusOr<std::vector<std::string>> PostgresJobStore::ExpiredLeases() {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "expired leases",
                  "SELECT job_id FROM jobs WHERE state = $1::integer AND (lease_expires IS NULL OR lease_expires < now()) "
                  "ORDER BY seq",
@@ -504,14 +563,16 @@ absl::StatusOr<std::vector<std::string>> PostgresJobStore::ExpiredLeases() {
 }
 
 absl::Status PostgresJobStore::RequestCancel(const std::string& job_id) {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "request cancel", "UPDATE jobs SET cancel_requested = true WHERE job_id = $1::text",
                  Bin(job_id));
   return absl::OkStatus();
 }
 
 absl::StatusOr<int64_t> PostgresJobStore::CountQueued() {
-  std::lock_guard<std::mutex> lock(mu_);
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
   TETFLOW_PG_RUN(q, "count queued", "SELECT count(*)::bigint FROM jobs WHERE state = $1::integer",
                  Num(v1::QUEUED));
   return q.int64(0, 0);

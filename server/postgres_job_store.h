@@ -5,9 +5,11 @@
 // gives directly; libpqxx would add a C++ layer (and a second package) over the same calls.
 #pragma once
 
+#include <condition_variable>
 #include <memory>
 #include <mutex>
 #include <string>
+#include <vector>
 
 #include "server/job_store.h"
 
@@ -29,7 +31,10 @@ class PostgresJobStore : public JobStore {
 
   // Connects and creates or migrates the schema (under an advisory lock: servers starting
   // together do it once). The error names the database (without its password).
-  static absl::StatusOr<std::unique_ptr<PostgresJobStore>> Open(const std::string& conninfo);
+  // `connections`: the pool's size; each call holds one for its duration (watchers' reads do
+  // not wait behind a mesh upload).
+  static absl::StatusOr<std::unique_ptr<PostgresJobStore>> Open(const std::string& conninfo,
+                                                               int connections = 4);
   ~PostgresJobStore() override;
 
   absl::StatusOr<StoredJob> CreateJob(const StoredJob& job, bool* created) override;
@@ -67,11 +72,13 @@ class PostgresJobStore : public JobStore {
 
  private:
   class Result;
-  PostgresJobStore(pg_conn* conn, std::string where) : conn_(conn), where_(std::move(where)) {}
-  absl::Status Migrate();
+  class Borrowed;  // a pool connection, returned on scope exit
+  explicit PostgresJobStore(std::string where) : where_(std::move(where)) {}
+  absl::Status Migrate(pg_conn* conn_);
 
-  std::mutex mu_;  // one connection, used by one thread at a time
-  pg_conn* conn_;
+  std::mutex pool_mu_;
+  std::condition_variable pool_cv_;
+  std::vector<pg_conn*> all_, idle_;  // each connection is used by one thread at a time
   const std::string where_;  // the database, for messages
 };
 
