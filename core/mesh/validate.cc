@@ -65,6 +65,127 @@ absl::Status CheckCovering(const SegmentedMesh& mesh, const TetNeighbors& nb) {
   return absl::OkStatus();
 }
 
+// Whether edge (a, b) crosses triangle (p, q, r) properly: a and b strictly on opposite sides
+// of its plane, each farther from it than `depth`, and the edge's line strictly inside the
+// triangle (the three orientations of (a, b) with its edges certain and equal). Touching,
+// coplanar and uncertain configurations are not crossings.
+bool EdgeCrossesTriangle(const Vec3& a, const Vec3& b, const Vec3& p, const Vec3& q, const Vec3& r,
+                         double depth) {
+  const int sa = CertainOrientation(p, q, r, a), sb = CertainOrientation(p, q, r, b);
+  if (sa == 0 || sb == 0 || sa == sb) return false;
+  const int s1 = CertainOrientation(a, b, p, q), s2 = CertainOrientation(a, b, q, r),
+            s3 = CertainOrientation(a, b, r, p);
+  if (s1 == 0 || s1 != s2 || s2 != s3) return false;
+  const double area2 = (q - p).cross(r - p).norm();
+  return std::abs(Orient3d(p, q, r, a)) > depth * area2 && std::abs(Orient3d(p, q, r, b)) > depth * area2;
+}
+
+// Positive, consistently oriented tets whose interior stars each cover their neighbourhood once
+// are locally injective; such a mesh overlaps itself only where its exterior boundary crosses
+// itself (two components that overlap, a part folded through another without inverting a tet).
+// Boundary triangles are bucketed in a uniform grid (cell: 2 mean boundary edge lengths) and
+// the pairs that share no vertex are tested edge against triangle, counting only proper
+// crossings deeper than 1e-6 of the longer triangle's longest edge: glued components (duplicate
+// vertices on a shared face) and rounding-level contacts are not overlaps. A component wholly
+// inside another (no crossing) is not detected.
+absl::Status CheckBoundaryCrossing(const SegmentedMesh& mesh, const TetNeighbors& nb,
+                                   const TetLocator& where) {
+  struct BoundaryTri {
+    std::array<int32_t, 3> v;
+    int32_t tet;
+    Vec3 lo, hi;
+  };
+  std::vector<BoundaryTri> tris;
+  double edge_sum = 0;
+  for (size_t t = 0; t < mesh.tets.size(); ++t)
+    for (int f = 0; f < 4; ++f) {
+      if (nb[t][f] != kNoTet) continue;
+      BoundaryTri b;
+      for (int k = 0; k < 3; ++k) b.v[k] = mesh.tets[t][kTetFaces[f][k]];
+      b.tet = int32_t(t);
+      b.lo = b.hi = mesh.points[b.v[0]];
+      for (int k = 0; k < 3; ++k) {
+        const Vec3& x = mesh.points[b.v[k]];
+        b.lo = b.lo.cwiseMin(x), b.hi = b.hi.cwiseMax(x);
+        edge_sum += (mesh.points[b.v[(k + 1) % 3]] - x).norm();
+      }
+      tris.push_back(b);
+    }
+  if (tris.size() < 2) return absl::OkStatus();
+  Vec3 lo = tris[0].lo, hi = tris[0].hi;
+  for (const auto& b : tris) lo = lo.cwiseMin(b.lo), hi = hi.cwiseMax(b.hi);
+  double cell = 2.0 * edge_sum / (3.0 * double(tris.size()));
+  const double extent = (hi - lo).maxCoeff();
+  if (!(extent > 0)) return absl::OkStatus();
+  cell = std::max(cell, extent / double(1 << 20));
+  std::vector<std::pair<int64_t, int32_t>> keys;  // (cell, triangle)
+  std::array<int64_t, 3> dims{};
+  auto index = [&](const Vec3& x, int a) {
+    return std::clamp<int64_t>(int64_t((x[a] - lo[a]) / cell), 0, dims[a] - 1);
+  };
+  for (;;) {
+    for (int a = 0; a < 3; ++a) dims[a] = int64_t((hi[a] - lo[a]) / cell) + 1;
+    keys.clear();
+    bool too_many = false;
+    for (size_t i = 0; i < tris.size() && !too_many; ++i) {
+      const auto& b = tris[i];
+      for (int64_t x = index(b.lo, 0); x <= index(b.hi, 0); ++x)
+        for (int64_t y = index(b.lo, 1); y <= index(b.hi, 1); ++y)
+          for (int64_t z = index(b.lo, 2); z <= index(b.hi, 2); ++z)
+            keys.push_back({(x * dims[1] + y) * dims[2] + z, int32_t(i)});
+      too_many = keys.size() > 64 * tris.size();
+    }
+    if (!too_many) break;
+    cell *= 2;  // a few very large triangles: coarser cells
+  }
+  std::sort(keys.begin(), keys.end());
+  int64_t crossings = 0;
+  std::pair<int32_t, int32_t> first{-1, -1};
+  for (size_t g = 0; g < keys.size();) {
+    size_t e = g;
+    while (e < keys.size() && keys[e].first == keys[g].first) ++e;
+    for (size_t i = g; i < e; ++i)
+      for (size_t j = i + 1; j < e; ++j) {
+        const BoundaryTri &s = tris[keys[i].second], &u = tris[keys[j].second];
+        if ((s.lo.array() > u.hi.array()).any() || (u.lo.array() > s.hi.array()).any()) continue;
+        // Each pair once: in the cell of the lower corner of the boxes' overlap.
+        const Vec3 corner = s.lo.cwiseMax(u.lo);
+        if ((index(corner, 0) * dims[1] + index(corner, 1)) * dims[2] + index(corner, 2) != keys[g].first)
+          continue;
+        bool shared = false;
+        for (int32_t a : s.v)
+          for (int32_t b : u.v) shared |= a == b;
+        if (shared) continue;
+        double longest = 0;
+        for (const BoundaryTri* w : {&s, &u})
+          for (int k = 0; k < 3; ++k)
+            longest = std::max(longest, (mesh.points[w->v[k]] - mesh.points[w->v[(k + 1) % 3]]).norm());
+        const double depth = 1e-6 * longest;
+        bool cross = false;
+        for (int k = 0; k < 3 && !cross; ++k) {
+          const auto& P = mesh.points;
+          cross = EdgeCrossesTriangle(P[s.v[k]], P[s.v[(k + 1) % 3]], P[u.v[0]], P[u.v[1]], P[u.v[2]], depth) ||
+                  EdgeCrossesTriangle(P[u.v[k]], P[u.v[(k + 1) % 3]], P[s.v[0]], P[s.v[1]], P[s.v[2]], depth);
+        }
+        if (!cross) continue;
+        ++crossings;
+        std::pair<int32_t, int32_t> pair{std::min(s.tet, u.tet), std::max(s.tet, u.tet)};
+        if (first.first < 0 || pair < first) first = pair;
+      }
+    g = e;
+  }
+  if (crossings == 0) return absl::OkStatus();
+  auto face = [&](int32_t t) {
+    return absl::StrFormat("%s label %d", At(where, size_t(t)), mesh.labels[t]);
+  };
+  return absl::InvalidArgumentError(absl::StrFormat(
+      "the mesh overlaps itself: its exterior boundary crosses itself (%d pairs of boundary "
+      "faces cross; the first: a face of %s and one of %s), though no tet is inverted: two "
+      "parts of the mesh (overlapping components, or a part folded through another) occupy the "
+      "same space, which moving vertices does not repair",
+      crossings, face(first.first), face(first.second)));
+}
+
 }  // namespace
 
 absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& options,
@@ -154,6 +275,8 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
     return absl::InvalidArgumentError(DescribeTangle(mesh, tangle, where));
   if (tangle.inverted == 0 && tangle.degenerate == 0)
     if (absl::Status s = CheckCovering(mesh, *nb); !s.ok()) return s;
+  if (tangle.inverted == 0 && tangle.degenerate == 0)
+    if (absl::Status s = CheckBoundaryCrossing(mesh, *nb, where); !s.ok()) return s;
   r.degenerate = static_cast<size_t>(tangle.degenerate);
   r.inverted = static_cast<size_t>(tangle.inverted);
   r.folded_faces = static_cast<size_t>(tangle.folded_faces);

@@ -3,6 +3,7 @@
 // the inverted tets and the option that repairs it; a non-conforming mesh is refused up front.
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <random>
 
@@ -135,6 +136,89 @@ TEST(Tangle, NonConformingIsRefusedUpFront) {
   auto r = Improve(m, o);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << r.status().message();
+}
+
+// An nx x ny x nz bar of unit cubes, 6 Kuhn tets each, label 1 for the first half along x and 2
+// beyond, its points mapped by `f`.
+SegmentedMesh Bar(int nx, int ny, int nz, const std::function<Vec3(const Vec3&)>& f) {
+  SegmentedMesh m;
+  auto id = [&](int i, int j, int k) { return int32_t((i * (ny + 1) + j) * (nz + 1) + k); };
+  for (int i = 0; i <= nx; ++i)
+    for (int j = 0; j <= ny; ++j)
+      for (int k = 0; k <= nz; ++k) m.points.push_back(f(Vec3(i, j, k)));
+  static constexpr int kKuhn[6][4] = {{0, 1, 3, 7}, {0, 1, 5, 7}, {0, 2, 3, 7},
+                                      {0, 2, 6, 7}, {0, 4, 5, 7}, {0, 4, 6, 7}};
+  for (int i = 0; i < nx; ++i)
+    for (int j = 0; j < ny; ++j)
+      for (int k = 0; k < nz; ++k)
+        for (const auto& t : kKuhn) {
+          Tet q;
+          for (int c = 0; c < 4; ++c)
+            q[c] = id(i + (t[c] >> 2 & 1), j + (t[c] >> 1 & 1), k + (t[c] & 1));
+          m.tets.push_back(q);
+          m.labels.push_back(2 * i < nx ? 1 : 2);
+        }
+  return m;
+}
+
+// The bar wound around the z axis `turns` times (radius 6 to 8), rising 1.1 and widening by
+// 0.55 per turn: past one turn its end overlaps its start (crossing its boundary), with every
+// tet positive and every interior star covering its neighbourhood once.
+SegmentedMesh Coil(double turns) {
+  return Bar(30, 2, 2, [turns](const Vec3& p) {
+    const double a = turns * 2 * M_PI * p.x() / 30, rise = a / (2 * M_PI);
+    const double r = 6 + p.y() + 0.55 * rise;
+    return Vec3(r * std::cos(a), r * std::sin(a), p.z() + 1.1 * rise);
+  });
+}
+
+SegmentedMesh Concatenated(const SegmentedMesh& a, const SegmentedMesh& b, const Vec3& shift) {
+  SegmentedMesh m = a;
+  const int32_t off = int32_t(a.points.size());
+  for (const Vec3& p : b.points) m.points.push_back(p + shift);
+  for (Tet q : b.tets) {
+    for (int32_t& v : q) v += off;
+    m.tets.push_back(q);
+  }
+  m.labels.insert(m.labels.end(), b.labels.begin(), b.labels.end());
+  return m;
+}
+
+void ExpectOverlapRefused(SegmentedMesh m) {
+  ValidateReport vr;
+  auto s = ValidateAndOrient(m, {}, nullptr, &vr);
+  ASSERT_FALSE(s.ok());
+  EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("overlaps itself"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("boundary crosses itself"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find("label"), std::string::npos) << s.message();
+  EXPECT_EQ(CountInverted(m).inverted, 0);  // nothing inverted: the overlap is all there is
+}
+
+// Overlaps without an inverted tet: the exterior boundary crosses itself.
+TEST(Tangle, OverlapWithoutInvertedTetsIsRefused) {
+  {
+    SCOPED_TRACE("two overlapping components");
+    const SegmentedMesh g = TwoLabelGrid();
+    ExpectOverlapRefused(Concatenated(g, g, Vec3(2.5, 1.3, 0.7)));
+  }
+  {
+    SCOPED_TRACE("one component wound past a full turn");
+    ExpectOverlapRefused(Coil(1.2));
+  }
+}
+
+// No false overlap: the coil short of a full turn, and two components glued along a face (each
+// with its own copy of the face's vertices, as some writers store materials) are accepted.
+TEST(Tangle, TouchingIsNoOverlap) {
+  for (double turns : {0.5, 0.9}) {
+    SegmentedMesh c = Coil(turns);
+    EXPECT_TRUE(ValidateAndOrient(c, {}, nullptr, nullptr).ok()) << turns;
+  }
+  const SegmentedMesh g = TwoLabelGrid();
+  SegmentedMesh glued = Concatenated(g, g, Vec3(6, 0, 0));
+  auto s = ValidateAndOrient(glued, {}, nullptr, nullptr);
+  EXPECT_TRUE(s.ok()) << s.message();
 }
 }  // namespace
 }  // namespace tetflow
