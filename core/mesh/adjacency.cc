@@ -6,6 +6,7 @@
 #include <memory>
 
 #include "absl/strings/str_format.h"
+#include "core/parallel/first_exception.h"
 
 namespace tetflow {
 
@@ -182,15 +183,19 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
         }
       }
     }
+    // The sort buffers and the bad faces' lists allocate: an exception is kept, not let out of
+    // the parallel region (which would end the process), and rethrown here, as if serial.
+    FirstException ex;
 #pragma omp parallel
     {
       std::vector<FaceRecord> buf;
-      std::vector<int64_t> start(span + 1);
+      std::vector<int64_t> start;
+      ex.Run([&] { start.assign(span + 1, 0); });
 #pragma omp for schedule(dynamic, 1)
-      for (int64_t p = p0; p < p1; ++p) {
+      for (int64_t p = p0; p < p1; ++p) ex.Run([&] {
         const FaceRecord* in = rec.get() + part_begin[p];
         const int64_t n = part_begin[p + 1] - part_begin[p];
-        if (n == 0) continue;
+        if (n == 0) return;
         const int32_t base = static_cast<int32_t>(p << shift);
         // Counting sort by a (stable: ids stay increasing within a bucket).
         std::fill(start.begin(), start.end(), 0);
@@ -247,8 +252,9 @@ absl::StatusOr<TetNeighbors> BuildTetNeighbors(const SegmentedMesh& mesh, FaceMa
             x = y;
           }
         }
-      }
+      });
     }
+    ex.RethrowIfAny();
   }
   rec.reset();
   if (stop()) return kCancelled();
