@@ -9,6 +9,7 @@
 
 #include "core/mesh/cancellable_setup.h"
 #include "core/mesh/orientation.h"
+#include "core/parallel/first_exception.h"
 #include "core/quality/tet_quality.h"
 
 namespace tetflow {
@@ -431,8 +432,10 @@ bool ForEachColoured(GeomContext& ctx, const std::function<bool(int32_t)>& want,
     // interface, converged ones stop early) and a colour's list is in vertex order, where such
     // vertices cluster. The vertices of a colour share no element: any schedule gives the same
     // result.
+    FirstException ex;  // fn allocates: rethrown here (core/parallel/first_exception.h)
 #pragma omp parallel for schedule(dynamic, 8) num_threads(ctx.threads) if (n > 32)
-    for (int64_t k = 0; k < n; ++k) fn(list[k]);
+    for (int64_t k = 0; k < n; ++k) ex.Run([&] { fn(list[k]); });
+    ex.RethrowIfAny();
   }
   return true;
 }

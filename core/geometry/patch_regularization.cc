@@ -6,6 +6,7 @@
 
 #include "core/geometry/refusal_memo.h"
 #include "core/geometry/steps.h"
+#include "core/parallel/first_exception.h"
 
 namespace tetflow {
 namespace {
@@ -63,12 +64,13 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
       parea[ctx.iface.triangle_patch[t]] += 0.5 * (pts[tr[1]] - pts[tr[0]]).cross(pts[tr[2]] - pts[tr[0]]).norm();
       ++pcount[ctx.iface.triangle_patch[t]];
     }
+    FirstException ex;  // the rings allocate: rethrown after the loop (core/parallel/first_exception.h)
 #pragma omp parallel for schedule(static) num_threads(ctx.threads)
-    for (int64_t vi = 0; vi < int64_t(n); ++vi) {
+    for (int64_t vi = 0; vi < int64_t(n); ++vi) ex.Run([&] {
       const int32_t v = int32_t(vi);
-      if (ctx.iface.vertex_class[v] != VertexClass::kSurface) continue;
+      if (ctx.iface.vertex_class[v] != VertexClass::kSurface) return;
       auto tris = ctx.tris_of(v);
-      if (tris.empty()) continue;
+      if (tris.empty()) return;
       const int32_t pt = ctx.iface.triangle_patch[tris[0]];
       thread_local std::vector<int32_t> nb;
       nb.clear();
@@ -103,7 +105,8 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
       // A vertex already within 1 % of its target spacing is left where it is: such moves do not
       // change the triangles' quality and would wake the interior step around every vertex.
       has[v] = disp[v].norm() > kMinRegularizationMove * h;
-    }
+    });
+    ex.RethrowIfAny();
     if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },
                          [&](int32_t v) {
                            if (memo.Refused(ctx, v, disp[v], it)) {

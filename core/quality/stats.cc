@@ -5,11 +5,12 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numbers>
 
-#include "absl/container/flat_hash_map.h"
 #include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_format.h"
+#include "core/parallel/first_exception.h"
 #include "core/quality/tet_quality.h"
 
 namespace tetflow {
@@ -56,8 +57,10 @@ struct Partial {
   std::array<int64_t, 4> below{};
   int64_t above160 = 0, above170 = 0, inverted = 0;
   std::array<int64_t, 180> hist{};
-  // Per label: tet count and volume, summed in tet order.
-  absl::flat_hash_map<int32_t, LabelStats> per_label;
+  // Per label: tet count and volume, summed in tet order. A std::map: it stays valid when an
+  // insertion throws (absl 20220623's flat_hash_map does not: its resize sets the capacity
+  // before allocating, and its destructor then frees a bad pointer). Looked up per label run.
+  std::map<int32_t, LabelStats> per_label;
   // Interface faces of this block's tets (each counted once: by the lower tet, or by the tet
   // when the other side is the exterior).
   int64_t interface_triangles = 0;
@@ -96,8 +99,9 @@ absl::StatusOr<QualityStats> ComputeStats(const SegmentedMesh& mesh, const TetNe
   for (int64_t g0 = 0; g0 < nblocks; g0 += kGroup) {
     if (cancelled && cancelled()) return absl::CancelledError("cancelled while computing statistics");
     const int64_t g1 = std::min(nblocks, g0 + kGroup);
+    FirstException ex;  // the per-label maps and pair lists allocate (core/parallel/first_exception.h)
 #pragma omp parallel for schedule(dynamic, 1)
-    for (int64_t b = g0; b < g1; ++b) {
+    for (int64_t b = g0; b < g1; ++b) ex.Run([&] {
       Partial& p = parts[b];
       const int64_t end = std::min(nt, (b + 1) * kBlock);
       int32_t last_label = 0;
@@ -162,7 +166,8 @@ absl::StatusOr<QualityStats> ComputeStats(const SegmentedMesh& mesh, const TetNe
       }
       std::sort(p.pairs.begin(), p.pairs.end());
       p.pairs.erase(std::unique(p.pairs.begin(), p.pairs.end()), p.pairs.end());
-    }
+    });
+    ex.RethrowIfAny();
   }
   absl::flat_hash_set<uint64_t> pairs;
   if (nt > 0) {
