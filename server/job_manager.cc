@@ -591,6 +591,10 @@ void JobManager::RunOne(const std::string& job_id) {
   if (stop == Stop::kLost) {
     std::fprintf(stderr, "tetflow-server: job %s: run dropped: another server took the job over or deleted it\n",
                  job_id.c_str());
+    // Should the lease still be this server's (a write of its own was answered as a conflict
+    // after a lost connection), it must not be renewed forever: it expires now, and the job is
+    // re-queued by the expiry sweep.
+    store_->ReleaseLease(job_id, server_id_).IgnoreError();
     last_seq_.erase(job_id);
     event_cv_.notify_all();
     return;

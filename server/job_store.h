@@ -101,6 +101,10 @@ class JobStore {
                                                              absl::Duration /*lease*/) {
     return absl::UnimplementedError("this job store has no shared queue");
   }
+  // Ends `server_id`'s lease of `job_id` now (a run it dropped), so that the job is re-queued.
+  virtual absl::Status ReleaseLease(const std::string& /*job_id*/, const std::string& /*server_id*/) {
+    return absl::UnimplementedError("this job store has no shared queue");
+  }
   // RUNNING jobs whose lease has expired (their server died or hung).
   virtual absl::StatusOr<std::vector<std::string>> ExpiredLeases() {
     return absl::UnimplementedError("this job store has no shared queue");

@@ -550,6 +550,16 @@ absl::StatusOr<std::vector<HeldLease>> PostgresJobStore::RenewLeases(const std::
   return out;
 }
 
+absl::Status PostgresJobStore::ReleaseLease(const std::string& job_id, const std::string& server_id) {
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
+  TETFLOW_PG_RUN(q, "release lease",
+                 "UPDATE jobs SET lease_expires = now() - interval '1 millisecond' "
+                 "WHERE job_id = $1::text AND lease_owner = $2::text",
+                 Bin(job_id), Bin(server_id));
+  return absl::OkStatus();
+}
+
 absl::StatusOr<std::vector<std::string>> PostgresJobStore::ExpiredLeases() {
   Borrowed held(this);
   pg_conn* const conn_ = held.get();

@@ -63,6 +63,7 @@ class PostgresJobStore : public JobStore {
   absl::StatusOr<std::string> ClaimNext(const std::string& server_id, absl::Duration lease) override;
   absl::StatusOr<std::vector<HeldLease>> RenewLeases(const std::string& server_id,
                                                      absl::Duration lease) override;
+  absl::Status ReleaseLease(const std::string& job_id, const std::string& server_id) override;
   absl::StatusOr<std::vector<std::string>> ExpiredLeases() override;
   absl::Status RequestCancel(const std::string& job_id) override;
   absl::StatusOr<int64_t> CountQueued() override;

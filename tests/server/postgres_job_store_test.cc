@@ -217,6 +217,29 @@ TEST_F(PostgresJobStoreTest, SchemaHasAVersionAndANewerOneIsRefused) {
   EXPECT_NE(none.status().message().find("no_such_db"), std::string::npos) << none.status();
 }
 
+TEST_F(PostgresJobStoreTest, ReconnectsAfterTheDatabaseRestarts) {
+  auto store = Open();
+  ASSERT_NE(store, nullptr);
+  bool created;
+  ASSERT_TRUE(store->CreateJob(MakeJob("before", ""), &created).ok());
+  ASSERT_TRUE(server_->Restart());
+  // A call on a connection the restart cut fails UNAVAILABLE (not a hang, not a crash); the
+  // connection is re-established for the next one.
+  int failures = 0;
+  absl::StatusOr<StoredJob> got = absl::UnknownError("not tried");
+  for (int i = 0; i < 10 && !got.ok(); ++i) {
+    got = store->GetJob("before");
+    if (!got.ok()) {
+      ++failures;
+      EXPECT_TRUE(absl::IsUnavailable(got.status())) << got.status();
+    }
+  }
+  ASSERT_TRUE(got.ok()) << got.status();
+  EXPECT_LE(failures, 4);  // at most once per pooled connection
+  EXPECT_TRUE(store->CreateJob(MakeJob("after", ""), &created).ok());
+  EXPECT_EQ(store->ListJobs(std::nullopt, {}, "", 10)->jobs.size(), 2u);
+}
+
 TEST_F(PostgresJobStoreTest, ClaimsTakeTheOldestFreeJobOnceUnderALease) {
   auto a = Open(), b = Open();
   ASSERT_NE(a, nullptr);

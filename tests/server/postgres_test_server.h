@@ -99,6 +99,11 @@ class PostgresTestServer {
     }
   }
 
+  // Restarts the server (fast shutdown: open connections are cut), with the same settings.
+  bool Restart() {
+    return Sh(as_user_ + "'" + bin_ + "/pg_ctl' -D '" + dir_ + "/data' -l '" + dir_ + "/server.log' -m fast -w -t 50 restart",
+              "pg_ctl_restart");
+  }
   // A libpq connection string for database `db` (the server's socket directory).
   std::string Conninfo(const std::string& db) const {
     return "host=" + dir_ + " port=5432 user=tetflow dbname=" + db;
