@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
@@ -186,6 +187,77 @@ absl::Status CheckBoundaryCrossing(const SegmentedMesh& mesh, const TetNeighbors
       crossings, face(first.first), face(first.second)));
 }
 
+// Components that overlap without their boundaries crossing: one wholly inside another. Per
+// face-connected component, a point strictly inside it (its first tet's centroid) and the box
+// of its boundary; a component whose point lies in another's box gets that one's winding
+// number (the sum of the signed solid angles of its outward boundary faces, Van Oosterom &
+// Strackee, over 4 pi: 1 inside, 0 outside, also in a cavity of it; a tet's centroid is off
+// every other component's boundary unless the two overlap). The work is bounded
+// (kWindingBudget solid angles in all): past it the remaining pairs are not checked (thousands
+// of inclusions meshed apart in one matrix would reach it).
+absl::Status CheckNestedComponents(const SegmentedMesh& mesh, const TetNeighbors& nb,
+                                   const TetLocator& where) {
+  constexpr int64_t kWindingBudget = 20'000'000;
+  const int32_t nt = int32_t(mesh.tets.size());
+  std::vector<int32_t> comp(nt, -1);
+  std::vector<int32_t> first_tet;
+  std::vector<int32_t> stack;
+  for (int32_t t0 = 0; t0 < nt; ++t0) {
+    if (comp[t0] >= 0) continue;
+    const int32_t c = int32_t(first_tet.size());
+    first_tet.push_back(t0);
+    comp[t0] = c;
+    stack.assign(1, t0);
+    while (!stack.empty()) {
+      const int32_t t = stack.back();
+      stack.pop_back();
+      for (int32_t u : nb[t])
+        if (u != kNoTet && comp[u] < 0) comp[u] = c, stack.push_back(u);
+    }
+  }
+  const size_t nc = first_tet.size();
+  if (nc < 2) return absl::OkStatus();
+  std::vector<std::vector<std::array<int32_t, 3>>> faces(nc);
+  std::vector<Vec3> lo(nc, Vec3::Constant(std::numeric_limits<double>::infinity())),
+      hi(nc, Vec3::Constant(-std::numeric_limits<double>::infinity()));
+  for (int32_t t = 0; t < nt; ++t)
+    for (int f = 0; f < 4; ++f) {
+      if (nb[t][f] != kNoTet) continue;
+      std::array<int32_t, 3> v;
+      for (int k = 0; k < 3; ++k) {
+        v[k] = mesh.tets[t][kTetFaces[f][k]];
+        lo[comp[t]] = lo[comp[t]].cwiseMin(mesh.points[v[k]]);
+        hi[comp[t]] = hi[comp[t]].cwiseMax(mesh.points[v[k]]);
+      }
+      faces[comp[t]].push_back(v);
+    }
+  int64_t work = 0;
+  for (size_t a = 0; a < nc; ++a) {
+    const Tet& q = mesh.tets[first_tet[a]];
+    const Vec3 x = 0.25 * (mesh.points[q[0]] + mesh.points[q[1]] + mesh.points[q[2]] + mesh.points[q[3]]);
+    for (size_t b = 0; b < nc; ++b) {
+      if (b == a || (x.array() < lo[b].array()).any() || (x.array() > hi[b].array()).any()) continue;
+      work += int64_t(faces[b].size());
+      if (work > kWindingBudget) return absl::OkStatus();
+      double omega = 0;
+      for (const auto& f : faces[b]) {
+        const Vec3 u = mesh.points[f[0]] - x, v = mesh.points[f[1]] - x, w = mesh.points[f[2]] - x;
+        const double lu = u.norm(), lv = v.norm(), lw = w.norm();
+        omega += 2.0 * std::atan2(u.dot(v.cross(w)), lu * lv * lw + u.dot(v) * lw + u.dot(w) * lv + v.dot(w) * lu);
+      }
+      const double winding = omega / (4.0 * M_PI);
+      if (std::abs(winding) > 0.5)
+        return absl::InvalidArgumentError(absl::StrFormat(
+            "the mesh overlaps itself: the part of %s (label %d; %d boundary faces) lies inside "
+            "the part of %s (label %d), their boundaries apart, though no tet is inverted: two "
+            "parts of the mesh occupy the same space, which moving vertices does not repair",
+            At(where, size_t(first_tet[a])), mesh.labels[first_tet[a]], faces[a].size(),
+            At(where, size_t(first_tet[b])), mesh.labels[first_tet[b]]));
+    }
+  }
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& options,
@@ -277,6 +349,8 @@ absl::Status ValidateAndOrient(SegmentedMesh& mesh, const ValidateOptions& optio
     if (absl::Status s = CheckCovering(mesh, *nb); !s.ok()) return s;
   if (tangle.inverted == 0 && tangle.degenerate == 0)
     if (absl::Status s = CheckBoundaryCrossing(mesh, *nb, where); !s.ok()) return s;
+  if (tangle.inverted == 0 && tangle.degenerate == 0)
+    if (absl::Status s = CheckNestedComponents(mesh, *nb, where); !s.ok()) return s;
   r.degenerate = static_cast<size_t>(tangle.degenerate);
   r.inverted = static_cast<size_t>(tangle.inverted);
   r.folded_faces = static_cast<size_t>(tangle.folded_faces);

@@ -184,13 +184,13 @@ SegmentedMesh Concatenated(const SegmentedMesh& a, const SegmentedMesh& b, const
   return m;
 }
 
-void ExpectOverlapRefused(SegmentedMesh m) {
+void ExpectOverlapRefused(SegmentedMesh m, const std::string& how = "boundary crosses itself") {
   ValidateReport vr;
   auto s = ValidateAndOrient(m, {}, nullptr, &vr);
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_NE(s.message().find("overlaps itself"), std::string::npos) << s.message();
-  EXPECT_NE(s.message().find("boundary crosses itself"), std::string::npos) << s.message();
+  EXPECT_NE(s.message().find(how), std::string::npos) << s.message();
   EXPECT_NE(s.message().find("label"), std::string::npos) << s.message();
   EXPECT_EQ(CountInverted(m).inverted, 0);  // nothing inverted: the overlap is all there is
 }
@@ -219,6 +219,36 @@ TEST(Tangle, TouchingIsNoOverlap) {
   SegmentedMesh glued = Concatenated(g, g, Vec3(6, 0, 0));
   auto s = ValidateAndOrient(glued, {}, nullptr, nullptr);
   EXPECT_TRUE(s.ok()) << s.message();
+}
+
+// A component wholly inside another, their boundaries apart: refused. One in a cavity of
+// another (glued to it, or with a gap): accepted.
+TEST(Tangle, ComponentInsideAnotherIsRefusedOneInACavityIsNot) {
+  const auto identity = [](const Vec3& p) { return p; };
+  {
+    const SegmentedMesh g = TwoLabelGrid();
+    ExpectOverlapRefused(Concatenated(g, Bar(2, 2, 2, [](const Vec3& p) { return 0.3 * p; }),
+                                      Vec3(2.2, 2.3, 2.4)),
+                         "lies inside");
+  }
+  // The 6^3 bar without its central 2^3 cells, and those cells as a component of their own.
+  SegmentedMesh matrix = Bar(6, 6, 6, identity);
+  SegmentedMesh holed;
+  holed.points = matrix.points;
+  for (size_t t = 0; t < matrix.tets.size(); ++t) {
+    const size_t cell = t / 6;
+    const int i = int(cell / 36), j = int(cell / 6 % 6), k = int(cell % 6);
+    if (i >= 2 && i < 4 && j >= 2 && j < 4 && k >= 2 && k < 4) continue;
+    holed.tets.push_back(matrix.tets[t]);
+    holed.labels.push_back(matrix.labels[t]);
+  }
+  for (double scale : {1.0, 0.8}) {
+    SegmentedMesh m = Concatenated(
+        holed, Bar(2, 2, 2, [scale](const Vec3& p) { return Vec3::Constant(1 - scale) + scale * p; }),
+        Vec3(2, 2, 2));
+    auto s = ValidateAndOrient(m, {}, nullptr, nullptr);
+    EXPECT_TRUE(s.ok()) << "inclusion scaled " << scale << ": " << s.message();
+  }
 }
 }  // namespace
 }  // namespace tetflow
