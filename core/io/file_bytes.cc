@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstring>
+#include <memory>
 
 #include "absl/strings/str_cat.h"
 
@@ -52,43 +53,52 @@ absl::Status FileBytes::Read(const std::string& path, DecodeBudget* budget) {
     }
     gzbuffer(gz, 1 << 18);
     std::string& out = owned_;
-    size_t used = 0;
-    // The buffer grows by doubling but never past the budget (plus one byte, to see that the
-    // data goes on past it).
+    // Two passes: the first only counts the decoded bytes (stopping past the budget: a bomb is
+    // refused having allocated nothing), the second reads them into one buffer of exactly that
+    // size. Peak memory: the output, never a doubling buffer's extra half.
     const uint64_t cap = budget ? static_cast<uint64_t>(budget->left()) : UINT64_MAX;
-    for (;;) {
-      if (out.size() - used < (1u << 20)) {
-        if (used > cap) {
-          gzclose(gz);
-          Release();
-          return budget->Exceeded(path, "the gzip content");
+    constexpr size_t kScratch = 1 << 18;
+    std::unique_ptr<char[]> scratch(new char[kScratch]);
+    auto pass = [&](char* dst, uint64_t dst_size, uint64_t* total) -> absl::Status {
+      uint64_t used = 0;
+      for (;;) {
+        const bool into_dst = dst != nullptr && used < dst_size;
+        char* at = into_dst ? dst + used : scratch.get();
+        const size_t want = into_dst ? std::min<uint64_t>(dst_size - used, 1u << 30) : kScratch;
+        const int n = gzread(gz, at, static_cast<unsigned>(want));
+        if (n < 0) {
+          int errnum = 0;
+          const std::string msg = gzerror(gz, &errnum);
+          return absl::InvalidArgumentError(
+              absl::StrCat(path, ":byte ", used, " (uncompressed): gzip data is corrupt: ", msg));
         }
-        const uint64_t grow = std::max<size_t>(out.size() * 2, 1u << 22);
-        out.resize(static_cast<size_t>(std::min<uint64_t>(grow, cap == UINT64_MAX ? grow : cap + 1)));
+        if (n == 0) break;
+        used += static_cast<size_t>(n);
+        if (used > cap) break;
       }
-      const size_t want = std::min<size_t>(out.size() - used, 1u << 30);
-      const int n = gzread(gz, out.data() + used, static_cast<unsigned>(want));
-      if (n < 0) {
-        int errnum = 0;
-        const std::string msg = gzerror(gz, &errnum);
-        gzclose(gz);
-        return absl::InvalidArgumentError(
-            absl::StrCat(path, ":byte ", used, " (uncompressed): gzip data is corrupt: ", msg));
-      }
-      if (n == 0) break;
-      used += static_cast<size_t>(n);
-      if (used > cap) {
-        gzclose(gz);
-        Release();
-        return budget->Exceeded(path, "the gzip content");
-      }
+      int errnum = 0;
+      const std::string msg = gzerror(gz, &errnum);
+      if (errnum != Z_OK)
+        return absl::InvalidArgumentError(absl::StrCat(
+            path, ":byte ", used, " (uncompressed): gzip data is corrupt or truncated: ", msg));
+      *total = used;
+      return absl::OkStatus();
+    };
+    uint64_t used = 0, again = 0;
+    absl::Status s = pass(nullptr, 0, &used);
+    if (s.ok() && used > cap) s = budget->Exceeded(path, "the gzip content");
+    if (s.ok() && gzrewind(gz) != 0) s = absl::InternalError(absl::StrCat(path, ": cannot rewind the gzip stream"));
+    if (s.ok()) {
+      out.resize(static_cast<size_t>(used));
+      s = pass(out.data(), used, &again);
+      if (s.ok() && again != used)
+        s = absl::InternalError(absl::StrCat(path, ": the gzip content read as ", used, " bytes, then ", again));
     }
-    int errnum = 0;
-    const std::string msg = gzerror(gz, &errnum);
     gzclose(gz);
-    if (errnum != Z_OK)
-      return absl::InvalidArgumentError(absl::StrCat(
-          path, ":byte ", used, " (uncompressed): gzip data is corrupt or truncated: ", msg));
+    if (!s.ok()) {
+      Release();
+      return s;
+    }
     out.resize(used);
     if (budget) return budget->Take(used, path, "the gzip content");
     return absl::OkStatus();

@@ -31,26 +31,24 @@ bool HasGzipMagic(absl::string_view b) {
          static_cast<unsigned char>(b[1]) == 0x8b;
 }
 
-// Inflates gzip bytes held in memory; the output never grows past the budget.
-absl::Status Gunzip(absl::string_view in, const std::string& name, io::DecodeBudget* budget,
-                    std::string* out) {
+// One inflate of gzip bytes: the decoded bytes go to dst[0, dst_size) and, past it (or when
+// dst is null), to a small scratch buffer, only counted; stops once more than `limit` bytes
+// were decoded. *total: the bytes decoded (limit + 1 when it stopped at the limit).
+absl::Status InflateGzip(absl::string_view in, const std::string& name, uint64_t limit, char* dst,
+                         size_t dst_size, uint64_t* total) {
   z_stream zs{};
   if (inflateInit2(&zs, 16 + MAX_WBITS) != Z_OK)
     return absl::InternalError(absl::StrCat(name, ": zlib inflateInit2 failed"));
   zs.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(in.data()));
   zs.avail_in = static_cast<uInt>(std::min<size_t>(in.size(), UINT32_MAX));
-  out->clear();
-  size_t used = 0;
+  char scratch[1 << 16];
+  uint64_t used = 0;
   int rc = Z_OK;
-  const uint64_t cap = static_cast<uint64_t>(budget->left());
-  while (rc != Z_STREAM_END) {
-    if (out->size() - used < (1u << 16)) {
-      if (used > cap) break;
-      const uint64_t grow = std::max<size_t>(out->size() * 2, 1u << 20);
-      out->resize(static_cast<size_t>(std::min<uint64_t>(grow, cap + 1)));
-    }
-    zs.next_out = reinterpret_cast<Bytef*>(out->data() + used);
-    zs.avail_out = static_cast<uInt>(std::min<size_t>(out->size() - used, UINT32_MAX));
+  while (rc != Z_STREAM_END && used <= limit) {
+    const bool into_dst = dst != nullptr && used < dst_size;
+    zs.next_out = reinterpret_cast<Bytef*>(into_dst ? dst + used : scratch);
+    zs.avail_out = static_cast<uInt>(into_dst ? std::min<uint64_t>(dst_size - used, UINT32_MAX)
+                                              : sizeof(scratch));
     const size_t before = zs.avail_out;
     rc = inflate(&zs, Z_NO_FLUSH);
     used += before - zs.avail_out;
@@ -64,12 +62,26 @@ absl::Status Gunzip(absl::string_view in, const std::string& name, io::DecodeBud
     }
   }
   inflateEnd(&zs);
-  if (used > cap) {
-    std::string().swap(*out);
-    return budget->Exceeded(name, "the gzip content");
-  }
-  out->resize(used);
-  return budget->Take(used, name, "the gzip content");
+  *total = std::min<uint64_t>(used, limit + 1);
+  return absl::OkStatus();
+}
+
+// Inflates gzip bytes held in memory into one buffer of exactly their decoded size: a first
+// pass only counts (a bomb is refused at the budget having allocated nothing), the second
+// fills. Peak memory: the input and its output, never a doubling buffer's extra half.
+absl::Status Gunzip(absl::string_view in, const std::string& name, io::DecodeBudget* budget,
+                    std::string* out) {
+  const uint64_t cap = static_cast<uint64_t>(budget->left());
+  out->clear();
+  uint64_t size = 0;
+  if (auto s = InflateGzip(in, name, cap, nullptr, 0, &size); !s.ok()) return s;
+  if (size > cap) return budget->Exceeded(name, "the gzip content");
+  out->resize(static_cast<size_t>(size));
+  uint64_t again = 0;
+  if (auto s = InflateGzip(in, name, cap, out->data(), out->size(), &again); !s.ok()) return s;
+  if (again != size)
+    return absl::InternalError(absl::StrCat(name, ": gzip content decoded to ", again, " bytes, then ", size));
+  return budget->Take(size, name, "the gzip content");
 }
 
 absl::string_view StripGz(absl::string_view path) {
