@@ -3,11 +3,12 @@
 // (entity) tag when it has no physical one. Tets and triangles are kept; other element types
 // are counted and reported as ignored. $PhysicalNames of dimension 3 and 2 are kept.
 #include <algorithm>
+#include <cstdint>
+#include <utility>
 #include <cstring>
 #include <map>
 #include <set>
 
-#include "absl/container/flat_hash_map.h"
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -29,7 +30,9 @@ int NodesOf(int64_t type) {
   return (type >= 1 && type < 32) ? kNodes[type] : 0;
 }
 
-// Maps node tags to 0-based indices (file order): dense when the tags are compact.
+// Maps node tags to 0-based indices (file order): a table when the tags are compact, else
+// (tag, index) pairs sorted by tag. Only std containers: a std::bad_alloc while building leaves
+// them valid (absl 20220623's flat_hash_map does not survive a throwing growth).
 class NodeMap {
  public:
   void Build(const std::vector<int64_t>& tags) {
@@ -43,22 +46,30 @@ class NodeMap {
         table_[tags[i]] = static_cast<int32_t>(i);
       }
     } else {
-      hash_.reserve(tags.size());
-      for (size_t i = 0; i < tags.size(); ++i)
-        if (!hash_.emplace(tags[i], static_cast<int32_t>(i)).second) dup_ = tags[i];
+      sorted_.resize(tags.size());
+      for (size_t i = 0; i < tags.size(); ++i) sorted_[i] = {tags[i], static_cast<int32_t>(i)};
+      std::sort(sorted_.begin(), sorted_.end());
+      // The duplicate reported: the one whose repetition comes last in the file.
+      int32_t last_repeat = -1;
+      for (size_t k = 1; k < sorted_.size(); ++k)
+        if (sorted_[k].first == sorted_[k - 1].first && sorted_[k].second > last_repeat) {
+          last_repeat = sorted_[k].second;
+          dup_ = sorted_[k].first;
+        }
     }
   }
   int32_t Find(int64_t tag) const {
     if (dense_) return (tag >= 0 && tag < static_cast<int64_t>(table_.size())) ? table_[tag] : -1;
-    auto it = hash_.find(tag);
-    return it == hash_.end() ? -1 : it->second;
+    // The first index of that tag (file order), as the pairs sort by (tag, index).
+    auto it = std::lower_bound(sorted_.begin(), sorted_.end(), std::pair<int64_t, int32_t>(tag, INT32_MIN));
+    return it != sorted_.end() && it->first == tag ? it->second : -1;
   }
   int64_t duplicate() const { return dup_; }
 
  private:
   bool dense_ = true;
   std::vector<int32_t> table_;
-  absl::flat_hash_map<int64_t, int32_t> hash_;
+  std::vector<std::pair<int64_t, int32_t>> sorted_;
   int64_t dup_ = -1;
 };
 
