@@ -24,6 +24,10 @@ constexpr double kFlatRing = 0.05;
 // Up to this, a ring is a curved patch when a quadric fits it (see SetUpConstraint).
 constexpr double kCurvedRing = 0.3;
 constexpr int kMaxRings = 3;
+// An interface vertex farther than this many local edge lengths from the surface fitted through
+// its patch neighbours (or from the chord of its curve neighbours) is off its class (pushed);
+// a vertex of a smooth patch lies within about a third of that (the fits keep rms < 0.05).
+constexpr double kClearlyOff = 0.1;
 
 enum class Role : uint8_t { kInterior, kSurface, kCurve, kCorner };
 
@@ -144,7 +148,7 @@ bool Untangler::SetUpConstraint(int32_t v, int stage) {
   // a large part of its volume.
   const Vec3 x = mesh_.points[v];
   const Vec3 q = Constrain(v, x);
-  if ((q - x).norm() <= 0.15 * radius_ / options_.max_interface_move) return SetUpVolumeConstraint(v);
+  if ((q - x).norm() <= kClearlyOff * radius_ / options_.max_interface_move) return SetUpVolumeConstraint(v);
   return true;
 }
 
@@ -538,7 +542,7 @@ absl::StatusOr<UntangleResult> Untangler::Run(
         const Vec3 x = mesh_.points[v];
         // Only a vertex clearly off its class (0.15 local edge lengths: farther than a smooth
         // patch's vertex lies from the surface fitted through its neighbours).
-        if ((Constrain(v, x) - x).norm() <= 0.15 * local_length(v)) continue;
+        if ((Constrain(v, x) - x).norm() <= kClearlyOff * local_length(v)) continue;
         auto count_bad = [&](const Vec3& at) {
           int n = 0;
           for (int32_t t : vt_.of(v)) {

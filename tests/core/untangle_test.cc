@@ -151,8 +151,16 @@ void ExpectUntangles(const SegmentedMesh& original, const Case& c, uint64_t seed
               (pushed_mesh.points[v] - original.points[v]).norm(), (m.points[v] - original.points[v]).norm());
   // Every label's volume within 2e-3 of the mesh before it was tangled.
   const auto v0 = Volumes(original), v1 = Volumes(m);
-  if (getenv("TANGLE_DEBUG"))
-    for (auto [l, v] : v0) fprintf(stderr, "  label %d V %.4g untangled %.3e\n", l, v, v1.at(l) / v - 1);
+  if (getenv("TANGLE_DEBUG")) {
+    double worst = 0, worst_big = 0, total = 0;
+    for (auto [l, v] : v0) total += v;
+    for (auto [l, v] : v0) {
+      fprintf(stderr, "  label %d V %.4g untangled %.3e\n", l, v, v1.at(l) / v - 1);
+      worst = std::max(worst, std::abs(v1.at(l) / v - 1));
+      if (v >= 0.01 * total) worst_big = std::max(worst_big, std::abs(v1.at(l) / v - 1));
+    }
+    fprintf(stderr, "worst label: %.2e (labels of >= 1%% of the volume: %.2e)\n", worst, worst_big);
+  }
   if (getenv("TANGLE_DEBUG") && std::string(getenv("TANGLE_DEBUG")) == "2") {
     std::vector<std::set<int32_t>> ls(m.points.size());
     for (size_t t = 0; t < m.tets.size(); ++t)
@@ -220,11 +228,15 @@ TEST(Tangle, UntanglesPushedVerticesOfTheCorpusMesh) {
                  Case{20, VertexClass::kInterior}})
     ExpectUntangles(*read, c, 29 + c.k, /*compare_improve=*/c.k == 5);
   // Pushed off curved interfaces, a vertex is put back on the quadric fitted through its patch
-  // neighbours, not exactly where it was. K = 5: every label within 2e-3 (7.2e-4 here). K = 20:
-  // six of the pushes are on the interface of one small label (about 60 h^3), which
-  // keeps its volume to 3.0e-3; bounded here at 4e-3.
+  // neighbours, not exactly where it was: every label within 2e-3 on these seeds (K = 5:
+  // 7.2e-4, K = 20: 1.4e-3); other seeds leave labels of a few h^3 further off (see the notes).
   ExpectUntangles(*read, Case{5, VertexClass::kSurface}, 34, /*compare_improve=*/true);
-  ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 49, /*compare_improve=*/false, 4e-3);
+  ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 49, /*compare_improve=*/false);
+  // Measurement, not a test: TANGLE_EXTRA_SEEDS=N runs N more seeds of both (no volume bound)
+  // and, with TANGLE_DEBUG=1, prints each case's worst label drift ("worst label").
+  if (const char* n = getenv("TANGLE_EXTRA_SEEDS"))
+    for (int seed = 100; seed < 100 + atoi(n); ++seed)
+      for (int k : {5, 20}) ExpectUntangles(*read, Case{k, VertexClass::kSurface}, seed, false, 1.0);
 }
 }  // namespace
 }  // namespace tetflow
