@@ -3,9 +3,13 @@
 // std::bad_alloc (caught by its caller: the server fails that submit or job) or returns a status,
 // and the process goes on (no corrupted container freeing a bad pointer). This binary replaces
 // operator new. Also the gmsh reader's sparse node tags (looked up through sorted pairs).
+#include <algorithm>
 #include <atomic>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <new>
+#include <sstream>
 #include <string>
 
 #include "core/io/mesh_io.h"
@@ -82,15 +86,19 @@ TEST(IoAllocFailure, GmshSparseNodeTagsAreFound) {
   EXPECT_NE(d.status().message().find("node tag 7 appears twice"), std::string::npos) << d.status();
 }
 
+// At most this many failure points per input (evenly spread when a read makes more).
+constexpr int64_t kMaxPoints = 1500;
+
 void EveryAllocationMayFail(const std::string& bytes, const std::string& name) {
   g_count = 0;
   g_fail_at = INT64_MAX;  // count only
-  ASSERT_TRUE(ReadMeshFromBytes(bytes, name).ok());
+  const absl::StatusCode code = ReadMeshFromBytes(bytes, name).status().code();
   const int64_t total = g_count.load();
   g_fail_at = 0;
-  ASSERT_GT(total, 5);
+  ASSERT_GT(total, 5) << name;
+  const int64_t stride = std::max<int64_t>(1, total / kMaxPoints);
   int thrown = 0;
-  for (int64_t n = 1; n <= total; ++n) {
+  for (int64_t n = 1; n <= total; n += stride) {
     g_count = 0;
     g_fail_at = n;
     try {
@@ -100,12 +108,33 @@ void EveryAllocationMayFail(const std::string& bytes, const std::string& name) {
     }
     g_fail_at = 0;
   }
-  EXPECT_GT(thrown, 0) << "no allocation failed: the test shows nothing";
-  EXPECT_TRUE(ReadMeshFromBytes(bytes, name).ok());  // and the process is sound afterwards
+  EXPECT_GT(thrown, 0) << name << ": no allocation failed: the test shows nothing";
+  // And the process is sound afterwards.
+  EXPECT_EQ(ReadMeshFromBytes(bytes, name).status().code(), code) << name;
 }
 
 TEST(IoAllocFailure, GmshSparseTags) { EveryAllocationMayFail(kSparseMsh, "sparse.msh"); }
 TEST(IoAllocFailure, Medit) { EveryAllocationMayFail(kMedit, "m.mesh"); }
+
+// The fuzzers' seeds: every reader (gmsh 2.2/4.1 ASCII and binary, medit, meshb, legacy VTK,
+// VTU ascii/base64/zlib/appended, gzip).
+TEST(IoAllocFailure, EveryReadersSeeds) {
+  const std::filesystem::path corpus =
+      std::filesystem::path(TETFLOW_TEST_DATA).parent_path().parent_path() / "fuzz" / "corpus";
+  if (!std::filesystem::is_directory(corpus)) GTEST_SKIP() << corpus << " not found";
+  int files = 0;
+  for (const char* reader : {"gmsh", "medit", "meshb", "vtk", "vtu", "gzip"}) {
+    for (const auto& e : std::filesystem::directory_iterator(corpus / reader)) {
+      std::ifstream in(e.path(), std::ios::binary);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      SCOPED_TRACE(e.path().string());
+      EveryAllocationMayFail(ss.str(), e.path().filename().string());
+      ++files;
+    }
+  }
+  EXPECT_GE(files, 12);
+}
 
 }  // namespace
 }  // namespace tetflow
