@@ -88,7 +88,7 @@ bool EdgeCrossesTriangle(const Vec3& a, const Vec3& b, const Vec3& p, const Vec3
 // the pairs that share no vertex are tested edge against triangle, counting only proper
 // crossings deeper than 1e-6 of the longer triangle's longest edge: glued components (duplicate
 // vertices on a shared face) and rounding-level contacts are not overlaps. A component wholly
-// inside another (no crossing) is not detected.
+// inside another (no crossing) is CheckNestedComponents' case.
 absl::Status CheckBoundaryCrossing(const SegmentedMesh& mesh, const TetNeighbors& nb,
                                    const TetLocator& where) {
   struct BoundaryTri {
@@ -130,11 +130,16 @@ absl::Status CheckBoundaryCrossing(const SegmentedMesh& mesh, const TetNeighbors
     bool too_many = false;
     for (size_t i = 0; i < tris.size() && !too_many; ++i) {
       const auto& b = tris[i];
+      int64_t cells = 1;
+      for (int a = 0; a < 3; ++a) cells *= index(b.hi, a) - index(b.lo, a) + 1;
+      if (int64_t(keys.size()) + cells > 64 * int64_t(tris.size())) {
+        too_many = true;
+        break;
+      }
       for (int64_t x = index(b.lo, 0); x <= index(b.hi, 0); ++x)
         for (int64_t y = index(b.lo, 1); y <= index(b.hi, 1); ++y)
           for (int64_t z = index(b.lo, 2); z <= index(b.hi, 2); ++z)
             keys.push_back({(x * dims[1] + y) * dims[2] + z, int32_t(i)});
-      too_many = keys.size() > 64 * tris.size();
     }
     if (!too_many) break;
     cell *= 2;  // a few very large triangles: coarser cells
@@ -142,11 +147,15 @@ absl::Status CheckBoundaryCrossing(const SegmentedMesh& mesh, const TetNeighbors
   std::sort(keys.begin(), keys.end());
   int64_t crossings = 0;
   std::pair<int32_t, int32_t> first{-1, -1};
-  for (size_t g = 0; g < keys.size();) {
+  // Pairs looked at, bounded: triangles of very different sizes can crowd one cell (a hostile
+  // file); past the budget the rest is not checked (the mesh is accepted as far as seen).
+  const int64_t budget = 64 * int64_t(tris.size()) + 10'000'000;
+  int64_t looked = 0;
+  for (size_t g = 0; g < keys.size() && looked <= budget;) {
     size_t e = g;
     while (e < keys.size() && keys[e].first == keys[g].first) ++e;
-    for (size_t i = g; i < e; ++i)
-      for (size_t j = i + 1; j < e; ++j) {
+    for (size_t i = g; i < e && looked <= budget; ++i)
+      for (size_t j = i + 1; j < e && ++looked <= budget; ++j) {
         const BoundaryTri &s = tris[keys[i].second], &u = tris[keys[j].second];
         if ((s.lo.array() > u.hi.array()).any() || (u.lo.array() > s.hi.array()).any()) continue;
         // Each pair once: in the cell of the lower corner of the boxes' overlap.
