@@ -23,6 +23,7 @@
 #include "absl/strings/str_cat.h"
 #include "core/geometry/steps.h"
 #include "core/geometry/tet_measure.h"
+#include "core/quality/dihedral_floor.h"
 #include "core/mesh/orientation.h"
 #include "core/quality/tet_quality.h"
 
@@ -62,6 +63,7 @@ struct Star {
   std::vector<int32_t> order;          // local tets, lowest measure first (at Gather)
   double worst = 1, energy = 0;
   int bad = 0;
+  double max_cos = 2;  // the dihedral floor (GeomContext::dihedral_floor_cos) for this star, or 2
   int size() const { return int(tet.size()); }
 };
 
@@ -92,6 +94,12 @@ void Gather(const GeomContext& ctx, int32_t v, const std::vector<double>& tq, St
     int j = k;
     for (; j > 0 && s.q[s.order[j - 1]] > s.q[k]; --j) s.order[j] = s.order[j - 1];
     s.order[j] = k;
+  }
+  // The dihedral floor: no trial may take the star's smallest angle below min(itself, the floor).
+  s.max_cos = 2;
+  if (ctx.dihedral_floor_cos <= 1) {
+    s.max_cos = ctx.dihedral_floor_cos;
+    for (int k = 0; k < n; ++k) s.max_cos = std::max(s.max_cos, SmallestDihedralCos(s.p[k]));
   }
 }
 
@@ -124,6 +132,7 @@ bool Evaluate(Star& s, const Vec3& x, TetMeasure measure, double reject_below, T
       m = MeasureTet(measure, q);
     }
     if (m < reject_below) return false;
+    if (s.max_cos <= 1 && SmallestDihedralCos(c) > s.max_cos) return false;
     s.q_try[k] = m;
     t->worst = std::min(t->worst, m);
     t->bad += m < kBadQuality;

@@ -1,4 +1,5 @@
 #include "core/geometry/move_guard.h"
+#include "core/quality/dihedral_floor.h"
 
 #include <algorithm>
 #include <array>
@@ -329,6 +330,7 @@ struct GuardStar {
   std::vector<uint8_t> slot;
   std::vector<double> q;
   std::vector<int32_t> order;
+  double max_cos = -1;  // the largest SmallestDihedralCos of the star (with a dihedral floor)
 };
 
 // Fills `s` for v at x and returns WorstQualityAt(ctx, v, x, valid, bad) (the same values).
@@ -353,13 +355,18 @@ double GatherGuardStar(const GeomContext& ctx, int32_t v, GuardStar& s, bool* va
     for (; j > 0 && s.q[s.order[j - 1]] > s.q[k]; --j) s.order[j] = s.order[j - 1];
     s.order[j] = k;
   }
+  s.max_cos = -1;
   if (!*valid) return *bad = 0, -1;  // as WorstQualityAt, which stops at the inverted tet
+  if (ctx.dihedral_floor_cos <= 1)
+    for (int k = 0; k < n; ++k) s.max_cos = std::max(s.max_cos, SmallestDihedralCos(s.p[k]));
   return worst == 1e300 ? 1.0 : worst;
 }
 
 // WorstQualityAt(ctx, v, p, valid, bad, reject_below) over the gathered star, lowest tets
-// first; also stops (invalid) once more than `max_bad` tets are below kBadQuality.
-double ScanGuardStar(const GuardStar& s, const Vec3& p, double reject_below, int max_bad, bool* valid, int* bad) {
+// first; also stops (invalid) once more than `max_bad` tets are below kBadQuality, or (with
+// max_cos <= 1) once a tet's smallest dihedral angle has a cosine above max_cos.
+double ScanGuardStar(const GuardStar& s, const Vec3& p, double reject_below, int max_bad,
+                     double max_cos, bool* valid, int* bad) {
   *valid = false;
   int nbad = 0;
   double worst = 1e300;
@@ -373,6 +380,12 @@ double ScanGuardStar(const GuardStar& s, const Vec3& p, double reject_below, int
     if (nbad > max_bad) return -1;
     worst = std::min(worst, Q);
   }
+  if (max_cos <= 1)
+    for (int k : s.order) {
+      std::array<Vec3, 4> c = s.p[k];
+      c[s.slot[k]] = p;
+      if (SmallestDihedralCos(c) > max_cos) return -1;
+    }
   *valid = true;
   *bad = nbad;
   return worst == 1e300 ? 1.0 : worst;
@@ -394,6 +407,9 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
                                                       : old;
   // kFloor also refuses to push a tet into the lowest quality bin.
   const int max_bad = a == Acceptance::kFloor ? bad0 : std::numeric_limits<int>::max();
+  // The dihedral floor: the star's smallest angle may not fall below min(itself, the floor).
+  const double max_cos = ctx.dihedral_floor_cos <= 1 && !ctx.surface_only
+                             ? std::max(star.max_cos, ctx.dihedral_floor_cos) : 2.0;
   Eigen::Matrix3d vn;
   if (c == Constraint::kProjectKeepVolume && !ctx.surface_only && ctx.iface.vertex_class[v] != VertexClass::kInterior)
     vn = VolumeNeutralProjector(ctx, v);
@@ -406,7 +422,7 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
     int bad = 0;
     // Every acceptance refuses a worst below `required`: the first such element ends the trial.
     const double q = ctx.surface_only ? WorstQualityAt(ctx, v, p, &valid, &bad, required)
-                                      : ScanGuardStar(star, p, required, max_bad, &valid, &bad);
+                                      : ScanGuardStar(star, p, required, max_bad, max_cos, &valid, &bad);
     if (!valid) continue;
     if (bad > max_bad) continue;
     if (a == Acceptance::kImprove ? q > required : q >= required) {

@@ -56,6 +56,9 @@ struct GeomContext {
   double h = 1;             // input mean edge length
   double max_distance = 0;  // options.max_interface_distance * h
   double q_floor = 0.1;
+  // Cosine of the dihedral floor, or > 1 for none: no move makes the smallest dihedral angle
+  // around the vertex smaller than min(what it was, acos(dihedral_floor_cos)).
+  double dihedral_floor_cos = 2;
   int threads = 1;
   std::function<bool()> cancelled;  // polled between colours (at least once a second)
   // What the last InteriorSmoothing call left: its options' key, the positions at its end and

@@ -56,6 +56,7 @@ struct ImproveOptions {
   double quality_floor = 0.3;            // fairing/regularization never push a vertex's worst Q below min(this, its current worst)
   bool polish = true;                    // after the rounds: max-min on min(Q, dihedral score) around the worst tets
   bool final_volume_correction = true;   // last step: every label's volume back to the input's
+  bool keep_min_dihedral = true;         // no vertex move takes a tet below the input's smallest dihedral
   double polish_target = 0.35;           // ... on vertices with a tet whose min(Q, dihedral score) is below this
 
   // --- topological steps (paper §3.6)

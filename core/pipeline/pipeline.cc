@@ -100,6 +100,11 @@ std::string StepReportOneLine(const StepReport& r) {
                                       r.max_displacement, r.max_interface_distance));
 }
 
+// The highest dihedral floor (degrees): the min dihedral angle of aggressive mode's targets.
+constexpr double kDihedralFloorCap = 25.0;
+// The highest Q floor: the min Q of aggressive mode's targets plus a margin of 0.05.
+constexpr double kQFloorCap = 0.35;
+
 absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions& options,
                                       const StepCallback& on_step, const CancelCheck& cancelled) {
   if (absl::Status s = ValidateImproveOptions(options); !s.ok()) return s;
@@ -142,6 +147,14 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   if (!initial.ok()) return absl::CancelledError("Improve: cancelled while setting up; the mesh is unchanged");
   QualityStats stats = *std::move(initial);
   result.initial = stats;
+  // The moves' dihedral floor (options.keep_min_dihedral): the input's smallest dihedral angle,
+  // at most kDihedralFloorCap (a perfect voxel grid's 45 deg would leave fairing no room); under
+  // 1 deg the Q guard refuses such tets already.
+  if (!surface_only && options.keep_min_dihedral && stats.dihedral_min >= 1.0)
+    ctx.dihedral_floor_cos = std::cos(std::min(stats.dihedral_min, kDihedralFloorCap) * M_PI / 180.0);
+  // Likewise Q: an input whose worst tet is above the floor keeps it (at most kQFloorCap).
+  if (!surface_only && options.keep_min_dihedral)
+    ctx.q_floor = std::max(ctx.q_floor, std::min(stats.q_min, kQFloorCap));
   // h: the input mean edge length (tet edges; interface edges for surface-only meshes).
   if (surface_only) {
     double sum = 0;
@@ -296,6 +309,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       to.edge_removal = options.edge_removal;
       to.interface_flips = options.interface_flips;
       to.threads = options.threads;
+      to.dihedral_floor_cos = ctx.dihedral_floor_cos;
       double drift = 0;
       {
         const auto vol = LabelVolumes(mesh);

@@ -83,6 +83,9 @@ struct FlipContext {
   bool multi_face_removal = true;
   bool interface_flips = true; // operations that replace interface or exterior triangles
   double surface_threshold = 1.0;  // ... and only for tets whose measure is below this
+  // cos of the dihedral floor, or > 1 for none: an operation may not make the smallest dihedral
+  // angle of its tets smaller than min(the old tets' smallest, the floor).
+  double dihedral_floor_cos = 2;
   const VolumeBudget* budget = nullptr;
 
   bool is_curve_edge(int32_t a, int32_t b) const {

@@ -6,6 +6,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "core/quality/dihedral_floor.h"
 #include "core/topology/edge_ring.h"
 #include "core/topology/flip_and_smooth.h"
 #include "core/topology/operations.h"
@@ -25,6 +26,7 @@ FlipContext MakeFlipContext(const MutableMesh& m, const InterfaceStructure& ifac
   ctx.multi_face_removal = options.multi_face_removal;
   ctx.interface_flips = options.interface_flips;
   ctx.surface_threshold = options.surface_threshold;
+  ctx.dihedral_floor_cos = options.dihedral_floor_cos;
   return ctx;
 }
 
@@ -39,7 +41,20 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best,
   best->min_q = kRefused;
   Candidate c;
   if (all) all->clear();
+  // The dihedral floor: the new tets' smallest angle against min(the old tets' smallest, floor).
+  auto above_floor = [&] {
+    if (!(ctx.dihedral_floor_cos <= 1)) return true;
+    auto corners = [&](const Tet& t) {
+      return std::array<Vec3, 4>{m.points()[t[0]], m.points()[t[1]], m.points()[t[2]], m.points()[t[3]]};
+    };
+    double allowed = ctx.dihedral_floor_cos;
+    for (int i = 0; i < c.n_old; ++i) allowed = std::max(allowed, SmallestDihedralCos(corners(m.tet(c.old_tets[i]))));
+    for (int i = 0; i < c.n_new; ++i)
+      if (SmallestDihedralCos(corners(c.new_tets[i])) > allowed) return false;
+    return true;
+  };
   auto consider = [&](bool ok) {
+    ok = ok && above_floor();
     if (ok && all) all->push_back(c);
     if (ok && c.min_q > best->min_q) *best = c;
     c.uncovered_become_exterior = false;

@@ -16,6 +16,7 @@ namespace tetflow {
 
 struct TopologyOptions {
   double quality_threshold = 0.4;  // epsilon of Algorithm 1, on the measure below
+  double dihedral_floor_cos = 2;   // FlipContext::dihedral_floor_cos (> 1: no floor)
   // Candidates are ranked, and tets picked, by min(Liu-Joe Q, dihedral score) (flip_measure.h:
   // what the targets judge, a 12 deg and a 160 deg dihedral both score 0.22) instead of by Q
   // alone (the paper's Algorithm 1, false).

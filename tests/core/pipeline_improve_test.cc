@@ -175,6 +175,29 @@ TEST(VolumeCorrection, GivesEveryLabelItsVolumeBackWithoutLoweringTheWorstTet) {
   EXPECT_GE(q_after, q_before - 1e-12);
 }
 
+// On staircase input (every tet good, the interfaces voxel steps) fairing trades angles for
+// smoothness; with keep_min_dihedral (the default) no step takes the smallest dihedral angle
+// below the input's, and the interfaces are still faired. Without it the same run loses angle.
+TEST(Improve, StaircaseInputKeepsItsSmallestDihedralAngle) {
+  auto run = [](bool keep) {
+    SegmentedMesh m = MakeVoxelPhantom({.n = 12, .jitter = 0.15, .seed = 1});  // as `tetflow example`
+    ImproveOptions o;
+    o.keep_min_dihedral = keep;
+    auto r = Improve(m, o, [](const StepReport&) {});
+    EXPECT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->final.inverted, 0);
+    EXPECT_LT(r->final.interface_area, 0.95 * r->initial.interface_area) << keep;
+    if (keep) EXPECT_GE(r->final.q_min, r->initial.q_min);
+    return std::pair{r->initial.dihedral_min, r->final.dihedral_min};
+  };
+  const auto [in, kept] = run(true);
+  const auto [in2, lost] = run(false);
+  ASSERT_GT(in, 1.0);
+  ASSERT_LT(in, 25.0);  // (the floor is capped at 25 deg)
+  EXPECT_GE(kept, in - 1e-9);
+  EXPECT_LT(lost, in2 - 0.5);  // what the floor prevents
+}
+
 TEST(Improve, FairsAStaircaseBallAndKeepsItsVolume) {
   SegmentedMesh m = CubeGrid(10, Ball);
   ImproveOptions o = Geometric();
