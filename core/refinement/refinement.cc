@@ -80,7 +80,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
   RefineReport report;
   auto& counters = report.counters;
   counters["vertices_before"] = int64_t(n0);
-  auto built = MutableMesh::Build(mesh, topology::FlipMeasure::kTargets);
+  auto built = MutableMesh::Build(mesh, topology::FlipMeasure::kTargets, cancelled);
   if (!built.ok()) return built.status();
   MutableMesh& m = *built;
   m.EnableVertexMoves(&mesh.points);
