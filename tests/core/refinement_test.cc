@@ -301,6 +301,9 @@ TEST(Refinement, AggressiveModeGivesTheSameMeshWhateverTheThreadCount) {
   ImproveOptions o;
   o.mode = "aggressive";
   o.outer_iterations = 2;
+  // With the input's 26 deg as the moves' floor the vertex count happens to come back to the
+  // input's: this test is about the vertex operations' determinism, so without the floor.
+  o.keep_min_dihedral = false;
   o.threads = 1;
   ASSERT_TRUE(Improve(one, o).ok());
   o.threads = 2;
