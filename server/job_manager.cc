@@ -286,7 +286,15 @@ absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created, int64
   if (waiting >= options_.max_queued)
     return absl::ResourceExhaustedError(absl::StrCat(
         "job queue is full (", waiting, " queued, limit ", options_.max_queued, "): retry later"));
-  // Under mu_: concurrent submits of one tenant cannot both pass the last free slot.
+  // Under mu_: concurrent submits of one tenant cannot both pass the last free slot; with a
+  // shared store, under the tenant's lock in the store too (other servers' submits), held
+  // until the job is stored.
+  std::unique_ptr<TenantLock> tenant;
+  if (shared_ && (options_.tenant_max_jobs > 0 || options_.tenant_max_active > 0 || options_.tenant_max_bytes > 0)) {
+    auto l = store_->LockTenant(job.owner);
+    if (!l.ok()) return l.status();
+    tenant = *std::move(l);
+  }
   if (absl::Status q = CheckQuota(job.owner, input_bytes); !q.ok()) return q;
   // Stored QUEUED from the start: should the process die before the first event is written,
   // the job is still recovered (and run) at the next start.
@@ -524,6 +532,13 @@ void JobManager::RunOne(const std::string& job_id) {
     }
     run->job = *std::move(j);
     if (run->job.job.state() != v1::QUEUED) return;  // cancelled meanwhile
+    // A shutdown that began after this job was taken from the queue (or claimed) has already
+    // stopped the running jobs: starting it now would run it past the shutdown. It stays
+    // QUEUED (a claim's lease is handed back for the other servers).
+    if (stopping_) {
+      if (shared_) store_->ReleaseLease(job_id, server_id_).IgnoreError();
+      return;
+    }
     if (absl::Status s = TransitionLocked(run->job, v1::RUNNING, "started", absl::OkStatus()); !s.ok()) {
       std::fprintf(stderr, "tetflow-server: job %s: cannot start: %s\n", job_id.c_str(),
                    s.ToString().c_str());

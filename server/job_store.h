@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -34,6 +35,12 @@ struct TenantUsage {
 struct HeldLease {
   std::string job_id;
   bool cancel_requested = false;  // another server was asked to cancel it
+};
+
+// Held while one tenant's quota is checked and its job stored (see JobStore::LockTenant).
+class TenantLock {
+ public:
+  virtual ~TenantLock() = default;
 };
 
 struct JobPage {
@@ -112,6 +119,11 @@ class JobStore {
   // Asks the server running `job_id` to cancel it (seen at its next lease renewal).
   virtual absl::Status RequestCancel(const std::string& /*job_id*/) {
     return absl::UnimplementedError("this job store has no shared queue");
+  }
+  // Serialises one tenant's quota check and job insert across servers, until the returned
+  // lock is destroyed. The embedded store has one server, whose own lock suffices: null.
+  virtual absl::StatusOr<std::unique_ptr<TenantLock>> LockTenant(const std::string& /*owner*/) {
+    return std::unique_ptr<TenantLock>();
   }
   // QUEUED jobs of all servers (for the queue bound).
   virtual absl::StatusOr<int64_t> CountQueued() {

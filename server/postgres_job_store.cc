@@ -580,6 +580,41 @@ absl::Status PostgresJobStore::RequestCancel(const std::string& job_id) {
   return absl::OkStatus();
 }
 
+// Key space of the tenants' advisory locks (the two-int form: apart from kMigrationLock).
+constexpr int kTenantLockSpace = 0x7466;
+
+class PostgresJobStore::AdvisoryLock : public TenantLock {
+ public:
+  AdvisoryLock(PostgresJobStore* s, std::string owner) : held_(s), where_(s->where_), owner_(std::move(owner)) {}
+  absl::Status Take() {
+    auto r = Exec(held_.get(), where_, "tenant lock", "SELECT pg_advisory_lock($1::integer, hashtext($2::text))",
+                  {Num(kTenantLockSpace), Bin(owner_)});
+    if (!r.ok()) return r.status();
+    PQclear(*r);
+    taken_ = true;
+    return absl::OkStatus();
+  }
+  ~AdvisoryLock() override {
+    if (!taken_) return;
+    auto r = Exec(held_.get(), where_, "tenant unlock", "SELECT pg_advisory_unlock($1::integer, hashtext($2::text))",
+                  {Num(kTenantLockSpace), Bin(owner_)});
+    if (r.ok()) PQclear(*r);
+    // A failed unlock means a lost connection, which released the lock with the session.
+  }
+
+ private:
+  Borrowed held_;
+  const std::string where_;
+  const std::string owner_;
+  bool taken_ = false;
+};
+
+absl::StatusOr<std::unique_ptr<TenantLock>> PostgresJobStore::LockTenant(const std::string& owner) {
+  auto lock = std::make_unique<AdvisoryLock>(this, owner);
+  if (absl::Status s = lock->Take(); !s.ok()) return s;
+  return std::unique_ptr<TenantLock>(std::move(lock));
+}
+
 absl::StatusOr<int64_t> PostgresJobStore::CountQueued() {
   Borrowed held(this);
   pg_conn* const conn_ = held.get();

@@ -67,6 +67,8 @@ class PostgresJobStore : public JobStore {
   absl::StatusOr<std::vector<std::string>> ExpiredLeases() override;
   absl::Status RequestCancel(const std::string& job_id) override;
   absl::StatusOr<int64_t> CountQueued() override;
+  // A session advisory lock on the tenant's name, held on one pooled connection.
+  absl::StatusOr<std::unique_ptr<TenantLock>> LockTenant(const std::string& owner) override;
 
   // The schema version stored in the database.
   absl::StatusOr<int> SchemaVersion();
@@ -74,6 +76,7 @@ class PostgresJobStore : public JobStore {
  private:
   class Result;
   class Borrowed;  // a pool connection, returned on scope exit
+  class AdvisoryLock;
   explicit PostgresJobStore(std::string where) : where_(std::move(where)) {}
   absl::Status Migrate(pg_conn* conn_);
 

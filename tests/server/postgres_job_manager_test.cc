@@ -287,6 +287,33 @@ TEST_F(PostgresJobManagerTest, ACancelSentToADeadServerStillCancels) {
   Events(*b.store, "c");
 }
 
+TEST_F(PostgresJobManagerTest, ATenantsQuotaHoldsAcrossServers) {
+  Runs runs;
+  JobManagerOptions o;
+  o.tenant_max_active = 2;
+  // Jobs that run until the test ends: every accepted job stays active.
+  Server a = StartServer("A", FakeRunner(&runs, "A", 100000, 5ms), o);
+  Server b = StartServer("B", FakeRunner(&runs, "B", 100000, 5ms), o);
+  ASSERT_TRUE(a.mgr && b.mgr);
+  std::atomic<int> accepted{0}, refused{0}, other{0};
+  std::vector<std::thread> t;
+  for (int i = 0; i < 8; ++i)
+    t.emplace_back([&, i] {
+      StoredJob j = NewJob(absl::StrCat("q", i));
+      j.owner = "tenant";
+      bool created;
+      auto r = (i % 2 ? b : a).mgr->Submit(j, &created);
+      if (r.ok()) ++accepted;
+      else if (absl::IsResourceExhausted(r.status())) ++refused;
+      else ++other;
+    });
+  for (auto& x : t) x.join();
+  EXPECT_EQ(accepted.load(), 2);
+  EXPECT_EQ(refused.load(), 6);
+  EXPECT_EQ(other.load(), 0);
+  EXPECT_EQ(a.store->Usage("tenant")->active, 2);
+}
+
 TEST_F(PostgresJobManagerTest, ShutdownRequeuesForTheOtherServer) {
   Runs runs;
   Server a = StartServer("A", FakeRunner(&runs, "A", 100000, 5ms));
