@@ -160,6 +160,7 @@ absl::Status JobManager::Start() {
   if (started_) return absl::FailedPreconditionError("job manager already started");
   started_ = true;
   if (shared_) {
+    changes_ = store_->SubscribeChanges([this](const StoreChange& c) { OnStoreChange(c); });
     // Other servers may be running the RUNNING jobs: only an expired lease says one is not.
     for (int i = 0; i < std::max(1, options_.max_running); ++i)
       workers_.emplace_back([this] { SharedWorker(); });
@@ -396,20 +397,59 @@ bool JobManager::WaitForEvent(const std::string& job_id, int64_t after_sequence,
 }
 
 bool JobManager::PollStoreForEvent(const std::string& job_id, int64_t after_sequence, absl::Time deadline) {
-  for (;;) {
-    {
-      // A job this server runs wakes the watcher at once; another server's is polled.
-      std::unique_lock<std::mutex> lock(mu_);
-      const absl::Time until = std::min(deadline, absl::Now() + options_.watch_poll);
-      const bool local = event_cv_.wait_until(lock, absl::ToChronoTime(until), [&] {
-        auto it = last_seq_.find(job_id);
-        return stopping_.load() || (it != last_seq_.end() && it->second > after_sequence);
-      });
-      if (local) return true;
+  std::unique_lock<std::mutex> lock(mu_);
+  Remote& r = remote_[job_id];  // std::map: stays in place while watched
+  if (r.watchers++ == 0) r.last_read = absl::Now();  // the caller has just read the store
+  struct Leave {
+    Remote& r;
+    ~Leave() {
+      if (--r.watchers == 0) r.noticed = absl::Now();  // pruned after a while
     }
-    auto j = store_->GetJob(job_id);
-    if (!j.ok() || j->job.last_sequence() > after_sequence || IsTerminal(j->job.state())) return true;
+  } leave{r};
+  const uint64_t missed = missed_changes_;
+  // A job this server runs wakes its watchers at once; another server's is notified by the
+  // store; a lost notification is caught by the read every watch_poll (one per job, for all
+  // its watchers here).
+  auto news = [&] {
+    if (stopping_.load() || r.sequence > after_sequence || missed_changes_ != missed) return true;
+    auto it = last_seq_.find(job_id);
+    return it != last_seq_.end() && it->second > after_sequence;
+  };
+  for (;;) {
+    const absl::Time until = std::min(deadline, r.last_read + options_.watch_poll);
+    if (event_cv_.wait_until(lock, absl::ToChronoTime(until), news)) return true;
     if (absl::Now() >= deadline) return false;
+    r.last_read = absl::Now();
+    lock.unlock();
+    auto j = store_->GetJob(job_id);
+    lock.lock();
+    if (!j.ok() || j->job.last_sequence() > after_sequence || IsTerminal(j->job.state())) {
+      if (j.ok()) r.sequence = std::max(r.sequence, j->job.last_sequence());
+      event_cv_.notify_all();  // the other watchers of this job
+      return true;
+    }
+  }
+}
+
+void JobManager::OnStoreChange(const StoreChange& c) {
+  std::lock_guard<std::mutex> lock(mu_);
+  if (c.job_id.empty()) {
+    ++missed_changes_;
+    event_cv_.notify_all();
+    work_cv_.notify_all();  // a submit may have been missed too
+    return;
+  }
+  const absl::Time now = absl::Now();
+  Remote& r = remote_[c.job_id];
+  r.sequence = std::max(r.sequence, c.sequence);
+  r.noticed = now;
+  if (r.watchers > 0) event_cv_.notify_all();
+  // A job queued by any server: an idle worker claims it now rather than at its next poll.
+  if (c.state == v1::QUEUED) work_cv_.notify_one();
+  if (remote_.size() > 256 && now >= next_prune_) {
+    next_prune_ = now + absl::Seconds(1);
+    for (auto it = remote_.begin(); it != remote_.end();)
+      it = it->second.watchers == 0 && it->second.noticed < now - absl::Seconds(10) ? remote_.erase(it) : std::next(it);
   }
 }
 
@@ -429,7 +469,7 @@ void JobManager::SharedWorker() {
     }
     std::unique_lock<std::mutex> lock(mu_);
     if (stopping_) return;
-    // Woken early by a submit to this server; other servers' submits are seen by the poll.
+    // Woken early by a submit to this server or a notified one of another server's.
     work_cv_.wait_for(lock, absl::ToChronoNanoseconds(options_.claim_poll));
   }
 }
@@ -683,6 +723,7 @@ void JobManager::Shutdown(absl::Duration grace) {
     keeper_cv_.notify_all();
   }
   if (keeper_.joinable()) keeper_.join();
+  changes_.reset();  // joins the store's notification thread (which takes mu_)
 }
 
 int JobManager::queued() const {

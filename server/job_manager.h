@@ -61,8 +61,9 @@ struct JobManagerOptions {
   std::string server_id;                       // names this server's leases; "" = host:pid:random
   absl::Duration lease = absl::Seconds(10);    // how long a silent server keeps its jobs
   absl::Duration claim_poll = absl::Milliseconds(250);  // an idle worker looks for work this often
-  // A watched job that another server runs is read from the store this often.
-  absl::Duration watch_poll = absl::Milliseconds(100);
+  // Watchers of a job that another server runs are woken by the store's change notifications;
+  // in case one is lost (its connection dropped), the job is also read from the store this often.
+  absl::Duration watch_poll = absl::Seconds(2);
 };
 
 bool IsTerminal(v1::JobState s);
@@ -134,6 +135,8 @@ class JobManager {
   absl::Status RecoverInterruptedLocked(StoredJob& j, const std::string& requeue_reason);
   // Shared store: whether the store shows news for a watcher (or the deadline passed: false).
   bool PollStoreForEvent(const std::string& job_id, int64_t after_sequence, absl::Time deadline);
+  // Shared store: a change any server stored (the store's notification thread).
+  void OnStoreChange(const StoreChange& change);
   // Deletes terminal jobs older than options_.retain, every little while, until shutdown.
   void Janitor();
   void ExpireOnce();
@@ -162,6 +165,19 @@ class JobManager {
   const bool shared_;       // store_->shared()
   std::string server_id_;   // shared store: the lease owner name
   std::thread keeper_;      // shared store: LeaseKeeper
+  // Shared store: the latest change notified per job, kept while the job is watched here and
+  // for a few seconds after a notification (it covers a change stored between a watcher's
+  // read of the store and its wait).
+  struct Remote {
+    int watchers = 0;
+    int64_t sequence = 0;      // the latest event notified (StoreChange::kDeleted: deleted)
+    absl::Time noticed;        // of that notification
+    absl::Time last_read;      // the last safety-net read of the store for its watchers
+  };
+  std::map<std::string, Remote> remote_;
+  uint64_t missed_changes_ = 0;  // bumped when notifications may have been lost
+  absl::Time next_prune_;
+  std::unique_ptr<ChangeSubscription> changes_;
   std::condition_variable keeper_cv_;
   std::atomic<bool> keeper_done_{false};  // the workers are joined: the keeper may end
   std::condition_variable janitor_cv_;

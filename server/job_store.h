@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -41,6 +43,22 @@ struct HeldLease {
 class TenantLock {
  public:
   virtual ~TenantLock() = default;
+};
+
+// A change to one job in a shared store, as any server stored it: event `sequence` (and the
+// job's state with it), or kDeleted when the job was removed. job_id "" means that changes may
+// have been missed (the store's listening connection was lost and is back): look again.
+struct StoreChange {
+  static constexpr int64_t kDeleted = std::numeric_limits<int64_t>::max();
+  std::string job_id;
+  int64_t sequence = 0;
+  v1::JobState state = v1::JOB_STATE_UNSPECIFIED;
+};
+using StoreChangeFn = std::function<void(const StoreChange&)>;
+// Delivers changes until destroyed (the destructor waits for a call in progress to return).
+class ChangeSubscription {
+ public:
+  virtual ~ChangeSubscription() = default;
 };
 
 struct JobPage {
@@ -125,6 +143,10 @@ class JobStore {
   virtual absl::StatusOr<std::unique_ptr<TenantLock>> LockTenant(const std::string& /*owner*/) {
     return std::unique_ptr<TenantLock>();
   }
+  // Calls `fn`, on a thread of the store's, for every event stored and every job deleted by any
+  // server, so that watchers of jobs run elsewhere are woken instead of polling. Null when the
+  // store cannot (the embedded one: its one server sees its own writes).
+  virtual std::unique_ptr<ChangeSubscription> SubscribeChanges(StoreChangeFn /*fn*/) { return nullptr; }
   // QUEUED jobs of all servers (for the queue bound).
   virtual absl::StatusOr<int64_t> CountQueued() {
     return absl::UnimplementedError("this job store has no shared queue");

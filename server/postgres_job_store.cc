@@ -1,14 +1,21 @@
 #include "server/postgres_job_store.h"
 
 #include <endian.h>
+#include <fcntl.h>
 #include <libpq-fe.h>
+#include <poll.h>
+#include <unistd.h>
 
+#include <atomic>
+#include <cstdio>
 #include <cstring>
+#include <thread>
 #include <utility>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/escaping.h"
 #include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
@@ -67,6 +74,10 @@ CREATE TABLE blobs (
 constexpr int64_t kMigrationLock = 0x7465746666c6f77;
 
 constexpr char kJobColumns[] = "owner, data, fingerprint";
+
+// The channel of every change (the statements' pg_notify calls name it too); the payload is
+// "job_id sequence state" (job ids have no spaces).
+constexpr char kChannel[] = "tetflow_events";
 
 }  // namespace
 
@@ -159,7 +170,7 @@ absl::StatusOr<std::unique_ptr<PostgresJobStore>> PostgresJobStore::Open(const s
   std::string where = absl::StrCat("PostgreSQL database '", PQdb(conn), "' on ",
                                    host && host[0] == '/' ? absl::StrCat("socket ", host)
                                                           : absl::StrCat(host ? host : "?", ":", PQport(conn)));
-  std::unique_ptr<PostgresJobStore> s(new PostgresJobStore(std::move(where)));
+  std::unique_ptr<PostgresJobStore> s(new PostgresJobStore(conninfo, std::move(where)));
   s->all_.push_back(conn);
   if (absl::Status m = s->Migrate(conn); !m.ok()) return m;
   for (int i = 1; i < std::max(1, connections); ++i) {
@@ -327,8 +338,11 @@ absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const Stor
   pg_conn* const conn_ = held.get();
   absl::StatusOr<PGresult*> r;
   if (job == nullptr) {
+    // pg_notify is sent at commit: a watcher woken by it finds the event stored.
     r = Exec(conn_, where_, "insert event",
-             "INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea)",
+             "WITH ev AS (INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea) "
+             "RETURNING job_id) "
+             "SELECT pg_notify('tetflow_events', ev.job_id || ' ' || $2::bigint || ' 0') FROM ev",
              {Bin(event.job_id()), Num(event.sequence()), Bin(event.SerializeAsString())});
   } else {
     // One statement, so one transaction: the event and the record, or neither. A lease lives
@@ -337,12 +351,14 @@ absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const Stor
     // next server cancels it at once) and ends with the job.
     r = Exec(conn_, where_, "store event",
              "WITH ev AS (INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea) "
-             "RETURNING job_id) "
-             "UPDATE jobs SET state = $4::integer, data = $5::bytea, "
+             "RETURNING job_id), "
+             "up AS (UPDATE jobs SET state = $4::integer, data = $5::bytea, "
              " lease_owner = CASE WHEN $4::integer = $6::integer THEN lease_owner END, "
              " lease_expires = CASE WHEN $4::integer = $6::integer THEN lease_expires END, "
              " cancel_requested = cancel_requested AND $4::integer IN ($6::integer, $7::integer) "
-             "FROM ev WHERE jobs.job_id = ev.job_id RETURNING jobs.job_id",
+             "FROM ev WHERE jobs.job_id = ev.job_id RETURNING jobs.job_id) "
+             "SELECT up.job_id, pg_notify('tetflow_events', up.job_id || ' ' || $2::bigint || ' ' || $4::integer) "
+             "FROM up",
              {Bin(event.job_id()), Num(event.sequence()), Bin(event.SerializeAsString()), Num(job->job.state()),
               Bin(job->job.SerializeAsString()), Num(v1::RUNNING), Num(v1::QUEUED)});
   }
@@ -428,8 +444,10 @@ absl::Status PostgresJobStore::DeleteJob(const std::string& job_id) {
   pg_conn* const conn_ = held.get();
   // Events go with the job (ON DELETE CASCADE); blobs in the same statement.
   TETFLOW_PG_RUN(d, "delete job",
-                 "WITH b AS (DELETE FROM blobs WHERE job_id = $1::text) DELETE FROM jobs WHERE job_id = $1::text",
-                 Bin(job_id));
+                 "WITH b AS (DELETE FROM blobs WHERE job_id = $1::text), "
+                 "j AS (DELETE FROM jobs WHERE job_id = $1::text RETURNING job_id) "
+                 "SELECT pg_notify('tetflow_events', j.job_id || ' ' || $2::bigint || ' 0') FROM j",
+                 Bin(job_id), Num(StoreChange::kDeleted));
   return absl::OkStatus();
 }
 
@@ -621,6 +639,106 @@ absl::StatusOr<int64_t> PostgresJobStore::CountQueued() {
   TETFLOW_PG_RUN(q, "count queued", "SELECT count(*)::bigint FROM jobs WHERE state = $1::integer",
                  Num(v1::QUEUED));
   return q.int64(0, 0);
+}
+
+class PostgresJobStore::Listener : public ChangeSubscription {
+ public:
+  Listener(std::string conninfo, std::string where, StoreChangeFn fn)
+      : conninfo_(std::move(conninfo)), where_(std::move(where)), fn_(std::move(fn)) {
+    if (::pipe2(wake_, O_CLOEXEC | O_NONBLOCK) != 0) wake_[0] = wake_[1] = -1;
+    thread_ = std::thread([this] { Run(); });
+  }
+  ~Listener() override {
+    stop_ = true;
+    if (wake_[1] >= 0) (void)!::write(wake_[1], "x", 1);
+    thread_.join();
+    for (int fd : wake_)
+      if (fd >= 0) ::close(fd);
+  }
+
+ private:
+  // Sleeps `ms`, or less when stopped.
+  void Pause(int ms) {
+    pollfd p{wake_[0], POLLIN, 0};
+    ::poll(&p, 1, ms);
+  }
+  pg_conn* Listen() {
+    auto c = Connect(conninfo_);
+    if (!c.ok()) {
+      Complain(c.status());
+      return nullptr;
+    }
+    auto r = Exec(*c, where_, "listen for changes", absl::StrCat("LISTEN ", kChannel).c_str(), {});
+    if (!r.ok()) {
+      Complain(r.status());
+      PQfinish(*c);
+      return nullptr;
+    }
+    PQclear(*r);
+    complained_ = false;
+    return *c;
+  }
+  void Complain(const absl::Status& s) {
+    if (complained_) return;
+    complained_ = true;  // once per outage
+    std::fprintf(stderr, "tetflow-server: change notifications (watchers poll meanwhile): %s\n", s.ToString().c_str());
+  }
+  void Run() {
+    pg_conn* c = nullptr;
+    while (!stop_) {
+      if (c == nullptr) {
+        c = Listen();
+        if (c == nullptr) {
+          Pause(500);
+          continue;
+        }
+        fn_(StoreChange{});  // whatever happened while not listening: look again
+      }
+      // Quiet for 30 s: a query shows whether the link is still there (a half-open TCP link
+      // stays silent forever); notifications arriving meanwhile are queued by libpq.
+      pollfd fds[2] = {{wake_[0], POLLIN, 0}, {PQsocket(c), POLLIN, 0}};
+      const int n = ::poll(fds, 2, 30000);
+      if (stop_) break;
+      bool alive = PQconsumeInput(c) == 1;
+      if (alive && n == 0) {
+        auto r = Exec(c, where_, "listening connection check", "SELECT 1", {});
+        alive = r.ok();
+        if (r.ok()) PQclear(*r);
+      }
+      while (PGnotify* note = PQnotifies(c)) {
+        Deliver(note->extra);
+        PQfreemem(note);
+      }
+      if (!alive || PQstatus(c) != CONNECTION_OK) {
+        Complain(absl::UnavailableError(absl::StrCat(where_, ": listening connection lost: ",
+                                                     absl::StripTrailingAsciiWhitespace(PQerrorMessage(c)))));
+        PQfinish(c);
+        c = nullptr;
+      }
+    }
+    if (c) PQfinish(c);
+  }
+  void Deliver(const char* payload) {
+    std::vector<absl::string_view> f = absl::StrSplit(payload, ' ');
+    StoreChange ch;
+    int state = 0;
+    if (f.size() != 3 || f[0].empty() || !absl::SimpleAtoi(f[1], &ch.sequence) || !absl::SimpleAtoi(f[2], &state))
+      return;  // not ours
+    ch.job_id = std::string(f[0]);
+    ch.state = v1::JobState_IsValid(state) ? v1::JobState(state) : v1::JOB_STATE_UNSPECIFIED;
+    fn_(ch);
+  }
+
+  const std::string conninfo_, where_;
+  const StoreChangeFn fn_;
+  std::atomic<bool> stop_{false};
+  bool complained_ = false;
+  int wake_[2] = {-1, -1};
+  std::thread thread_;
+};
+
+std::unique_ptr<ChangeSubscription> PostgresJobStore::SubscribeChanges(StoreChangeFn fn) {
+  return std::make_unique<Listener>(conninfo_, where_, std::move(fn));
 }
 
 }  // namespace tetflow::server

@@ -67,6 +67,10 @@ class PostgresJobStore : public JobStore {
   absl::StatusOr<std::vector<std::string>> ExpiredLeases() override;
   absl::Status RequestCancel(const std::string& job_id) override;
   absl::StatusOr<int64_t> CountQueued() override;
+  // LISTEN on one connection of its own (every event and delete is NOTIFYed on one channel
+  // with "job_id sequence state" as payload). A lost connection is re-made every half second;
+  // once it is back, fn gets the "look again" change.
+  std::unique_ptr<ChangeSubscription> SubscribeChanges(StoreChangeFn fn) override;
   // A session advisory lock on the tenant's name, held on one pooled connection.
   absl::StatusOr<std::unique_ptr<TenantLock>> LockTenant(const std::string& owner) override;
 
@@ -77,13 +81,16 @@ class PostgresJobStore : public JobStore {
   class Result;
   class Borrowed;  // a pool connection, returned on scope exit
   class AdvisoryLock;
-  explicit PostgresJobStore(std::string where) : where_(std::move(where)) {}
+  class Listener;
+  PostgresJobStore(std::string conninfo, std::string where)
+      : conninfo_(std::move(conninfo)), where_(std::move(where)) {}
   absl::Status Migrate(pg_conn* conn_);
 
   std::mutex pool_mu_;
   std::condition_variable pool_cv_;
   std::vector<pg_conn*> all_, idle_;  // each connection is used by one thread at a time
-  const std::string where_;  // the database, for messages
+  const std::string conninfo_;  // for the listening connection
+  const std::string where_;     // the database, for messages
 };
 
 }  // namespace tetflow::server

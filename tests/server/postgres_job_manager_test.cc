@@ -90,7 +90,9 @@ class PostgresJobManagerTest : public testing::PostgresTest {
     o.server_id = name;
     o.lease = lease_;
     o.claim_poll = absl::Milliseconds(20);
-    o.watch_poll = absl::Milliseconds(20);
+    // Watchers of jobs run by another server are woken by the store's notifications alone: the
+    // safety-net read never comes within a test.
+    o.watch_poll = absl::Minutes(10);
     s.mgr = std::make_unique<JobManager>(s.store.get(), std::move(runner), o);
     EXPECT_TRUE(s.mgr->Start().ok());
     return s;

@@ -3,6 +3,7 @@
 #include "server/postgres_job_store.h"
 
 #include <map>
+#include <mutex>
 #include <set>
 #include <thread>
 
@@ -217,11 +218,55 @@ TEST_F(PostgresJobStoreTest, SchemaHasAVersionAndANewerOneIsRefused) {
   EXPECT_NE(none.status().message().find("no_such_db"), std::string::npos) << none.status();
 }
 
+// What a subscription delivered, for the test to wait on.
+struct Changes {
+  std::mutex mu;
+  std::vector<StoreChange> seen;
+  int looks = 0;  // "look again" changes (the listening connection is back)
+  bool Has(const std::string& id, int64_t seq, v1::JobState state = v1::JOB_STATE_UNSPECIFIED) {
+    std::lock_guard<std::mutex> lock(mu);
+    for (const StoreChange& c : seen)
+      if (c.job_id == id && c.sequence == seq && (state == v1::JOB_STATE_UNSPECIFIED || c.state == state)) return true;
+    return false;
+  }
+  int Looks() {
+    std::lock_guard<std::mutex> lock(mu);
+    return looks;
+  }
+};
+
 TEST_F(PostgresJobStoreTest, ReconnectsAfterTheDatabaseRestarts) {
   auto store = Open();
   ASSERT_NE(store, nullptr);
+  // Another server's writes are notified to this store's subscriber: events (with or without
+  // the record), and deletes.
+  Changes changes;
+  auto sub = store->SubscribeChanges([&](const StoreChange& c) {
+    std::lock_guard<std::mutex> lock(changes.mu);
+    if (c.job_id.empty()) ++changes.looks;
+    else changes.seen.push_back(c);
+  });
+  ASSERT_NE(sub, nullptr);
+  ASSERT_TRUE(testing::WaitFor([&] { return changes.Looks() >= 1; }, "the subscription to listen"));
+  auto other = Open();
+  ASSERT_NE(other, nullptr);
   bool created;
+  StoredJob n = *other->CreateJob(MakeJob("n", ""), &created);
+  ASSERT_TRUE(Append(*other, n, v1::QUEUED).ok());
+  ASSERT_TRUE(other->AppendEvent(Ev("n", 2, "input"), nullptr).ok());
+  ASSERT_TRUE(testing::WaitFor([&] { return changes.Has("n", 1, v1::QUEUED) && changes.Has("n", 2); },
+                               "another server's events to be notified"));
+  ASSERT_TRUE(other->DeleteJob("n").ok());
+  ASSERT_TRUE(testing::WaitFor([&] { return changes.Has("n", StoreChange::kDeleted); }, "a delete to be notified"));
+  // A refused (stale) write is not notified: nothing was stored.
   ASSERT_TRUE(store->CreateJob(MakeJob("before", ""), &created).ok());
+  StoredJob before = *store->GetJob("before");
+  ASSERT_TRUE(Append(*store, before, v1::QUEUED).ok());
+  StoredJob stale = before;
+  stale.job.set_last_sequence(0);
+  EXPECT_TRUE(absl::IsAborted(Append(*other, stale, v1::CANCELLED)));
+  ASSERT_TRUE(testing::WaitFor([&] { return changes.Has("before", 1, v1::QUEUED); }, "the submit to be notified"));
+  EXPECT_FALSE(changes.Has("before", 1, v1::CANCELLED));
   ASSERT_TRUE(server_->Restart());
   // A call on a connection the restart cut fails UNAVAILABLE (not a hang, not a crash); the
   // connection is re-established for the next one.
@@ -238,6 +283,14 @@ TEST_F(PostgresJobStoreTest, ReconnectsAfterTheDatabaseRestarts) {
   EXPECT_LE(failures, 4);  // at most once per pooled connection
   EXPECT_TRUE(store->CreateJob(MakeJob("after", ""), &created).ok());
   EXPECT_EQ(store->ListJobs(std::nullopt, {}, "", 10)->jobs.size(), 2u);
+  // The listening connection comes back by itself, says so (watchers look again), and
+  // notifies the writes after the restart.
+  ASSERT_TRUE(testing::WaitFor([&] { return changes.Looks() >= 2; }, "the subscription to listen again"));
+  StoredJob after = *store->GetJob("after");
+  for (int i = 0; i < 10 && !Append(*other, after, v1::QUEUED).ok(); ++i) after = *store->GetJob("after");
+  ASSERT_TRUE(testing::WaitFor([&] { return changes.Has("after", 1, v1::QUEUED); },
+                               "a write after the restart to be notified"));
+  sub.reset();  // ends (joins) its thread
 }
 
 TEST_F(PostgresJobStoreTest, ClaimsTakeTheOldestFreeJobOnceUnderALease) {
