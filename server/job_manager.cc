@@ -283,14 +283,25 @@ absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created, int64
     if (!absl::IsNotFound(existing.status())) return existing.status();
   }
   if (stopping_) return absl::UnavailableError("server is shutting down: not accepting jobs");
-  const int64_t waiting = shared_ ? store_->CountQueued().value_or(0) : int64_t(queue_.size());
+  // Under mu_: concurrent submits cannot both pass the last free slot of the queue or of a
+  // tenant's quota; with a shared store, under the store's queue lock and the tenant's lock
+  // too (other servers' submits), held until the job is stored.
+  std::unique_ptr<StoreLock> queue_lock;
+  if (shared_) {
+    auto l = store_->LockQueue();
+    if (!l.ok()) return l.status();
+    queue_lock = *std::move(l);
+  }
+  int64_t waiting = int64_t(queue_.size());
+  if (shared_) {
+    auto n = store_->CountQueued();
+    if (!n.ok()) return n.status();
+    waiting = *n;
+  }
   if (waiting >= options_.max_queued)
     return absl::ResourceExhaustedError(absl::StrCat(
         "job queue is full (", waiting, " queued, limit ", options_.max_queued, "): retry later"));
-  // Under mu_: concurrent submits of one tenant cannot both pass the last free slot; with a
-  // shared store, under the tenant's lock in the store too (other servers' submits), held
-  // until the job is stored.
-  std::unique_ptr<TenantLock> tenant;
+  std::unique_ptr<StoreLock> tenant;
   if (shared_ && (options_.tenant_max_jobs > 0 || options_.tenant_max_active > 0 || options_.tenant_max_bytes > 0)) {
     auto l = store_->LockTenant(job.owner);
     if (!l.ok()) return l.status();

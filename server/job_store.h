@@ -39,10 +39,11 @@ struct HeldLease {
   bool cancel_requested = false;  // another server was asked to cancel it
 };
 
-// Held while one tenant's quota is checked and its job stored (see JobStore::LockTenant).
-class TenantLock {
+// Held while a bound (a tenant's quota, the queue's length) is checked and a job stored (see
+// JobStore::LockTenant and LockQueue); released when destroyed.
+class StoreLock {
  public:
-  virtual ~TenantLock() = default;
+  virtual ~StoreLock() = default;
 };
 
 // A change to one job in a shared store, as any server stored it: event `sequence` (and the
@@ -140,9 +141,12 @@ class JobStore {
   }
   // Serialises one tenant's quota check and job insert across servers, until the returned
   // lock is destroyed. The embedded store has one server, whose own lock suffices: null.
-  virtual absl::StatusOr<std::unique_ptr<TenantLock>> LockTenant(const std::string& /*owner*/) {
-    return std::unique_ptr<TenantLock>();
+  virtual absl::StatusOr<std::unique_ptr<StoreLock>> LockTenant(const std::string& /*owner*/) {
+    return std::unique_ptr<StoreLock>();
   }
+  // Serialises the queue-length check and the job insert of all servers' submits (taken before
+  // a tenant's lock). Null for the embedded store, as LockTenant.
+  virtual absl::StatusOr<std::unique_ptr<StoreLock>> LockQueue() { return std::unique_ptr<StoreLock>(); }
   // Calls `fn`, on a thread of the store's, for every event stored and every job deleted by any
   // server, so that watchers of jobs run elsewhere are woken instead of polling. Null when the
   // store cannot (the embedded one: its one server sees its own writes).

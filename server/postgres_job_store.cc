@@ -598,15 +598,18 @@ absl::Status PostgresJobStore::RequestCancel(const std::string& job_id) {
   return absl::OkStatus();
 }
 
-// Key space of the tenants' advisory locks (the two-int form: apart from kMigrationLock).
+// Key spaces of the advisory locks (the two-int form: apart from kMigrationLock): tenants (by
+// the hash of their name) and the queue.
 constexpr int kTenantLockSpace = 0x7466;
+constexpr int kQueueLockSpace = 0x7471;
 
-class PostgresJobStore::AdvisoryLock : public TenantLock {
+class PostgresJobStore::AdvisoryLock : public StoreLock {
  public:
-  AdvisoryLock(PostgresJobStore* s, std::string owner) : held_(s), where_(s->where_), owner_(std::move(owner)) {}
-  absl::Status Take() {
-    auto r = Exec(held_.get(), where_, "tenant lock", "SELECT pg_advisory_lock($1::integer, hashtext($2::text))",
-                  {Num(kTenantLockSpace), Bin(owner_)});
+  AdvisoryLock(PostgresJobStore* s, int space, std::string key)
+      : held_(s), where_(s->where_), space_(space), key_(std::move(key)) {}
+  absl::Status Take(const char* what) {
+    auto r = Exec(held_.get(), where_, what, "SELECT pg_advisory_lock($1::integer, hashtext($2::text))",
+                  {Num(space_), Bin(key_)});
     if (!r.ok()) return r.status();
     PQclear(*r);
     taken_ = true;
@@ -614,8 +617,8 @@ class PostgresJobStore::AdvisoryLock : public TenantLock {
   }
   ~AdvisoryLock() override {
     if (!taken_) return;
-    auto r = Exec(held_.get(), where_, "tenant unlock", "SELECT pg_advisory_unlock($1::integer, hashtext($2::text))",
-                  {Num(kTenantLockSpace), Bin(owner_)});
+    auto r = Exec(held_.get(), where_, "unlock", "SELECT pg_advisory_unlock($1::integer, hashtext($2::text))",
+                  {Num(space_), Bin(key_)});
     if (r.ok()) PQclear(*r);
     // A failed unlock means a lost connection, which released the lock with the session.
   }
@@ -623,14 +626,21 @@ class PostgresJobStore::AdvisoryLock : public TenantLock {
  private:
   Borrowed held_;
   const std::string where_;
-  const std::string owner_;
+  const int space_;
+  const std::string key_;
   bool taken_ = false;
 };
 
-absl::StatusOr<std::unique_ptr<TenantLock>> PostgresJobStore::LockTenant(const std::string& owner) {
-  auto lock = std::make_unique<AdvisoryLock>(this, owner);
-  if (absl::Status s = lock->Take(); !s.ok()) return s;
-  return std::unique_ptr<TenantLock>(std::move(lock));
+absl::StatusOr<std::unique_ptr<StoreLock>> PostgresJobStore::LockTenant(const std::string& owner) {
+  auto lock = std::make_unique<AdvisoryLock>(this, kTenantLockSpace, owner);
+  if (absl::Status s = lock->Take("tenant lock"); !s.ok()) return s;
+  return std::unique_ptr<StoreLock>(std::move(lock));
+}
+
+absl::StatusOr<std::unique_ptr<StoreLock>> PostgresJobStore::LockQueue() {
+  auto lock = std::make_unique<AdvisoryLock>(this, kQueueLockSpace, "queue");
+  if (absl::Status s = lock->Take("queue lock"); !s.ok()) return s;
+  return std::unique_ptr<StoreLock>(std::move(lock));
 }
 
 absl::StatusOr<int64_t> PostgresJobStore::CountQueued() {

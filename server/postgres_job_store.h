@@ -71,8 +71,10 @@ class PostgresJobStore : public JobStore {
   // with "job_id sequence state" as payload). A lost connection is re-made every half second;
   // once it is back, fn gets the "look again" change.
   std::unique_ptr<ChangeSubscription> SubscribeChanges(StoreChangeFn fn) override;
-  // A session advisory lock on the tenant's name, held on one pooled connection.
-  absl::StatusOr<std::unique_ptr<TenantLock>> LockTenant(const std::string& owner) override;
+  // Session advisory locks (on the tenant's name; on the queue), each held on one pooled
+  // connection.
+  absl::StatusOr<std::unique_ptr<StoreLock>> LockTenant(const std::string& owner) override;
+  absl::StatusOr<std::unique_ptr<StoreLock>> LockQueue() override;
 
   // The schema version stored in the database.
   absl::StatusOr<int> SchemaVersion();

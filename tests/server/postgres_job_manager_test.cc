@@ -316,6 +316,38 @@ TEST_F(PostgresJobManagerTest, ATenantsQuotaHoldsAcrossServers) {
   EXPECT_EQ(a.store->Usage("tenant")->active, 2);
 }
 
+TEST_F(PostgresJobManagerTest, TheQueueBoundHoldsAcrossServers) {
+  Runs runs;
+  JobManagerOptions o;
+  o.max_queued = 4;
+  // Each server's one worker takes a job that runs until the test ends; the rest stay QUEUED.
+  std::vector<Server> servers;
+  for (const char* name : {"A", "B", "C"}) servers.push_back(StartServer(name, FakeRunner(&runs, name, 100000, 5ms), o));
+  for (const Server& s : servers) ASSERT_TRUE(s.mgr);
+  JobStore& store = *servers[0].store;
+  // Rounds of concurrent submits to the three servers: none may pass the bound, however the
+  // submits interleave. Between rounds the queued jobs are cancelled (freeing the queue).
+  for (int round = 0; round < 8; ++round) {
+    std::atomic<int> accepted{0}, other{0};
+    std::vector<std::thread> t;
+    for (int i = 0; i < 18; ++i)
+      t.emplace_back([&, i] {
+        bool created;
+        auto r = servers[size_t(i % 3)].mgr->Submit(NewJob(absl::StrCat("b", round, "-", i)), &created);
+        if (r.ok()) ++accepted;
+        else if (!absl::IsResourceExhausted(r.status())) ++other;
+      });
+    for (auto& x : t) x.join();
+    EXPECT_EQ(other.load(), 0);
+    const int64_t queued = *store.CountQueued();
+    EXPECT_LE(queued, o.max_queued) << "round " << round << ": " << accepted.load() << " accepted";
+    EXPECT_GE(accepted.load(), 1);
+    auto page = store.ListJobs(std::nullopt, {v1::QUEUED}, "", 100);
+    ASSERT_TRUE(page.ok());
+    for (const StoredJob& j : page->jobs) ASSERT_TRUE(servers[0].mgr->Cancel(j.job.job_id()).ok());
+  }
+}
+
 TEST_F(PostgresJobManagerTest, ShutdownRequeuesForTheOtherServer) {
   Runs runs;
   Server a = StartServer("A", FakeRunner(&runs, "A", 100000, 5ms));
