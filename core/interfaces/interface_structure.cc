@@ -3,10 +3,10 @@
 #include "core/interfaces/interface_structure.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <numeric>
 
-#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "core/mesh/cancellable_setup.h"
 
@@ -126,27 +126,43 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
   constexpr int kMinFeatureEdges = 3;
   constexpr int kLongFeatureEdges = 6;
   {
-    absl::flat_hash_map<int32_t, int32_t> degree;
+    // Flat arrays, not hash maps: absl 20220623's maps do not survive a throwing growth
+    // (std::bad_alloc must fail the job alone).
+    std::vector<int32_t> degree(num_points, 0);
     for (const Candidate& c : cand) ++degree[int32_t(c.key >> 32)], ++degree[int32_t(c.key & 0xffffffffu)];
     std::vector<char> alive(cand.size(), 1);
-    absl::flat_hash_map<int32_t, std::vector<int32_t>> at;
+    // Vertex -> its feature-only candidates, in index order: sorted (vertex, candidate) pairs.
+    std::vector<std::pair<int32_t, int32_t>> at_list;
     for (int32_t k = 0; k < int32_t(cand.size()); ++k)
       if (cand[k].feature_only) {
-        at[int32_t(cand[k].key >> 32)].push_back(k);
-        at[int32_t(cand[k].key & 0xffffffffu)].push_back(k);
+        at_list.emplace_back(int32_t(cand[k].key >> 32), k);
+        at_list.emplace_back(int32_t(cand[k].key & 0xffffffffu), k);
       }
+    std::sort(at_list.begin(), at_list.end());
+    auto at = [&](int32_t v) {
+      auto lo = std::lower_bound(at_list.begin(), at_list.end(), std::pair<int32_t, int32_t>(v, INT32_MIN));
+      auto hi = lo;
+      while (hi != at_list.end() && hi->first == v) ++hi;
+      return std::pair{lo, hi};
+    };
     {
       UnionFind chains(cand.size());
       auto ends = [&](int32_t k) {
         return std::array<int32_t, 2>{int32_t(cand[k].key >> 32), int32_t(cand[k].key & 0xffffffffu)};
       };
-      for (const auto& [v, edges] : at) {
-        if (edges.size() != 2 || degree[v] != 2) continue;
-        const auto e0 = ends(edges[0]), e1 = ends(edges[1]);
+      for (size_t i = 0; i < at_list.size();) {
+        const int32_t v = at_list[i].first;
+        size_t j = i;
+        while (j < at_list.size() && at_list[j].first == v) ++j;
+        const size_t n = j - i;
+        const int32_t k0 = at_list[i].second, k1 = n == 2 ? at_list[i + 1].second : -1;
+        i = j;
+        if (n != 2 || degree[v] != 2) continue;
+        const auto e0 = ends(k0), e1 = ends(k1);
         const int32_t a = e0[0] == v ? e0[1] : e0[0], b = e1[0] == v ? e1[1] : e1[0];
         const Vec3 d0 = points[v] - points[a], d1 = points[b] - points[v];
         const double l = d0.norm() * d1.norm();
-        if (l > 0 && d0.dot(d1) > cos_feature * l) chains.unite(edges[0], edges[1]);
+        if (l > 0 && d0.dot(d1) > cos_feature * l) chains.unite(k0, k1);
       }
       // Iterate: drop chains that are short or end anywhere but at a vertex where at least three
       // curve edges meet (a corner), until nothing changes. A chain closing on itself has no end.
@@ -156,14 +172,20 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
       for (bool changed = true; changed;) {
         changed = false;
         std::vector<int32_t> size(cand.size(), 0);
-        absl::flat_hash_map<uint64_t, int32_t> chain_vertex_count;  // (root, vertex) -> edges
+        std::vector<uint64_t> chain_vertex;  // (root, vertex) once per edge of the chain there
         for (int32_t k = 0; k < int32_t(cand.size()); ++k) {
           if (!cand[k].feature_only || !alive[k]) continue;
           ++size[root[k]];
-          for (int32_t v : ends(k)) ++chain_vertex_count[(uint64_t(uint32_t(root[k])) << 32) | uint32_t(v)];
+          for (int32_t v : ends(k)) chain_vertex.push_back((uint64_t(uint32_t(root[k])) << 32) | uint32_t(v));
         }
+        std::sort(chain_vertex.begin(), chain_vertex.end());
         std::vector<char> bad_chain(cand.size(), 0);
-        for (const auto& [key, count] : chain_vertex_count) {
+        for (size_t i = 0; i < chain_vertex.size();) {
+          const uint64_t key = chain_vertex[i];
+          size_t j = i;
+          while (j < chain_vertex.size() && chain_vertex[j] == key) ++j;
+          const size_t count = j - i;
+          i = j;
           const int32_t r = int32_t(key >> 32), v = int32_t(key & 0xffffffffu);
           // An end that is no corner: a dangling end, or the turn of a short zigzag run. Long
           // chains (CAD edges) may end where another long chain turns sharply from them.
@@ -193,8 +215,8 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
       --degree[a], --degree[b];
       for (int32_t v : {a, b})
         if (degree[v] == 1)
-          for (int32_t e : at[v])
-            if (alive[e]) stack.push_back(e);
+          for (auto [it, end] = at(v); it != end; ++it)
+            if (alive[it->second]) stack.push_back(it->second);
     }
     std::vector<Candidate> kept;
     for (size_t k = 0; k < cand.size(); ++k)

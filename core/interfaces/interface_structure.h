@@ -6,9 +6,9 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <unordered_set>
 #include <vector>
 
-#include "absl/container/flat_hash_set.h"
 #include "absl/status/statusor.h"
 #include "core/mesh/adjacency.h"
 #include "core/mesh/segmented_mesh.h"
@@ -47,7 +47,10 @@ struct InterfaceStructure {
     bool closed = false;
   };
   std::vector<Curve> curves;
-  absl::flat_hash_set<uint64_t> curve_edges;  // EdgeKey of every curve edge
+  // EdgeKey of every curve edge. A std::unordered_set, not absl's: a failed allocation while it
+  // grows leaves it as it was (absl 20220623's flat_hash_set then frees a bad pointer), so
+  // std::bad_alloc fails the job alone.
+  std::unordered_set<uint64_t> curve_edges;
 
   std::vector<VertexClass> vertex_class;  // per mesh vertex
   std::vector<int32_t> vertex_patch;      // surface vertices: their patch; else -1

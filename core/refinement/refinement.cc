@@ -46,7 +46,7 @@ void RenumberVertices(SegmentedMesh& mesh, InterfaceStructure& iface, VertexReco
   compact(iface.vertex_class);
   for (Tet& t : mesh.tets)
     for (int32_t& v : t) v = map[v];
-  absl::flat_hash_set<uint64_t> edges;
+  decltype(iface.curve_edges) edges;
   for (uint64_t e : iface.curve_edges) {
     const int32_t a = map[int32_t(e >> 32)], b = map[int32_t(e & 0xffffffffu)];
     if (a >= 0 && b >= 0) edges.insert(EdgeKey(a, b));
