@@ -3,7 +3,6 @@
 // its worst new tet, one tet at a time, the best cavity seen being kept.
 #include <algorithm>
 
-#include "absl/container/flat_hash_map.h"
 #include "core/refinement/vertex_operation.h"
 #include "core/topology/vertex_placement.h"
 
@@ -53,34 +52,45 @@ void Boundary(const MutableMesh& m, const std::vector<int32_t>& cav, std::vector
 // faces of different labels meet only along an edge of the split face (`split`, when given).
 bool ConeIsSound(const MutableMesh& m, const std::vector<int32_t>& cav, const std::vector<Face>& faces,
                  const std::array<int32_t, 3>* split, bool split_skipped) {
-  absl::flat_hash_map<uint64_t, std::pair<int, int32_t>> edges;  // edge -> (count, label or -1 mixed)
-  absl::flat_hash_map<int32_t, int> verts;
+  // Sorted flat lists, not hash maps: a failed allocation leaves a std::vector as it was
+  // (absl 20220623's maps then free a bad pointer), so std::bad_alloc fails the job alone.
+  std::vector<std::pair<uint64_t, int32_t>> edges;  // (edge, label of a face on it), per face edge
+  std::vector<int32_t> verts;
+  edges.reserve(faces.size() * 3);
+  verts.reserve(faces.size() * 3);
   for (const Face& f : faces) {
     const Tet& t = m.tet(f.tet);
     const int32_t l = m.label(f.tet);
     for (int k = 0; k < 3; ++k) {
       const int32_t a = t[kTetFaces[f.local][k]], b = t[kTetFaces[f.local][(k + 1) % 3]];
-      ++verts[a];
-      auto [it, fresh] = edges.try_emplace(EdgeKey(a, b), 0, l);
-      ++it->second.first;
-      if (it->second.second != l) it->second.second = -1;
+      verts.push_back(a);
+      edges.emplace_back(EdgeKey(a, b), l);
     }
   }
+  std::sort(verts.begin(), verts.end());
+  verts.erase(std::unique(verts.begin(), verts.end()), verts.end());
   for (int32_t t : cav)
     for (int32_t v : m.tet(t))
-      if (!verts.contains(v)) return false;  // a vertex would vanish inside the cavity
+      if (!std::binary_search(verts.begin(), verts.end(), v)) return false;  // a vertex would vanish inside the cavity
   auto on_split = [&](uint64_t e) {
     if (!split) return false;
     for (int k = 0; k < 3; ++k)
       if (EdgeKey((*split)[k], (*split)[(k + 1) % 3]) == e) return true;
     return false;
   };
+  std::sort(edges.begin(), edges.end());
   int64_t E = 0;
-  for (const auto& [e, cl] : edges) {
+  for (size_t i = 0; i < edges.size();) {
+    const uint64_t e = edges[i].first;
+    size_t j = i;
+    while (j < edges.size() && edges[j].first == e) ++j;
+    const size_t count = j - i;
+    const bool mixed = edges[i].second != edges[j - 1].second;  // sorted: first != last label
+    i = j;
     ++E;
     const bool open_ok = split_skipped && on_split(e);
-    if (cl.first != 2 && !(open_ok && cl.first == 1)) return false;
-    if (cl.second == -1 && !on_split(e)) return false;
+    if (count != 2 && !(open_ok && count == 1)) return false;
+    if (mixed && !on_split(e)) return false;
   }
   const int64_t chi = int64_t(verts.size()) - E + int64_t(faces.size());
   return chi == (split_skipped ? 1 : 2);
