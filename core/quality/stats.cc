@@ -8,7 +8,6 @@
 #include <map>
 #include <numbers>
 
-#include "absl/container/flat_hash_set.h"
 #include "absl/strings/str_format.h"
 #include "core/parallel/first_exception.h"
 #include "core/quality/tet_quality.h"
@@ -169,7 +168,9 @@ absl::StatusOr<QualityStats> ComputeStats(const SegmentedMesh& mesh, const TetNe
     });
     ex.RethrowIfAny();
   }
-  absl::flat_hash_set<uint64_t> pairs;
+  // Label pairs of interface triangles, gathered from the blocks then sorted (a failed allocation
+  // leaves a std::vector as it was; absl 20220623's flat_hash_set then frees a bad pointer).
+  std::vector<uint64_t> pairs;
   if (nt > 0) {
     s.q_min = std::numeric_limits<double>::infinity();
     s.q_max = -std::numeric_limits<double>::infinity();
@@ -198,8 +199,10 @@ absl::StatusOr<QualityStats> ComputeStats(const SegmentedMesh& mesh, const TetNe
       s.interface_triangles += p.interface_triangles;
       s.interface_area += p.interface_area;
       s.exterior_area += p.exterior_area;
-      pairs.insert(p.pairs.begin(), p.pairs.end());
+      pairs.insert(pairs.end(), p.pairs.begin(), p.pairs.end());
     }
+    std::sort(pairs.begin(), pairs.end());
+    pairs.erase(std::unique(pairs.begin(), pairs.end()), pairs.end());
     s.q_avg = q_sum / static_cast<double>(nt);
     s.edge_length_mean = e_sum / (6.0 * static_cast<double>(nt));
   }

@@ -1,10 +1,10 @@
 #include "core/topology/invariants.h"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <vector>
 
-#include "absl/container/flat_hash_map.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/mesh/adjacency.h"
@@ -109,7 +109,7 @@ absl::StatusOr<InvariantReport> CompareTopology(const SegmentedMesh& before,
   const size_t nv = before.points.size();
   auto collect = [&](const std::vector<IfaceTri>& tris, std::map<std::pair<int32_t, int32_t>, double>& area,
                      std::vector<std::vector<uint64_t>>& vpairs,
-                     absl::flat_hash_map<uint64_t, std::vector<uint64_t>>& epairs) {
+                     std::vector<std::pair<uint64_t, uint64_t>>& epairs) {
     vpairs.assign(nv, {});
     for (const IfaceTri& t : tris) {
       area[{t.lo, t.hi}] += t.area;
@@ -117,17 +117,19 @@ absl::StatusOr<InvariantReport> CompareTopology(const SegmentedMesh& before,
       for (int32_t v : t.v) vpairs[v].push_back(pk);
       for (int e = 0; e < 3; ++e) {
         const uint64_t ek = EdgeKey(t.v[e], t.v[(e + 1) % 3]);
-        if (iface.curve_edges.contains(ek)) epairs[ek].push_back(pk);
+        if (iface.curve_edges.contains(ek)) epairs.emplace_back(ek, pk);
       }
     }
     for (auto& v : vpairs) {
       std::sort(v.begin(), v.end());
       v.erase(std::unique(v.begin(), v.end()), v.end());
     }
-    for (auto& [k, v] : epairs) std::sort(v.begin(), v.end());  // multiset: count of triangles
+    std::sort(epairs.begin(), epairs.end());  // per edge a multiset: count of triangles
   };
   std::vector<std::vector<uint64_t>> vb, va;
-  absl::flat_hash_map<uint64_t, std::vector<uint64_t>> eb, ea;
+  // (curve edge, label pair) of each triangle on it: sorted flat lists, not absl's maps, whose
+  // growth does not survive std::bad_alloc in absl 20220623.
+  std::vector<std::pair<uint64_t, uint64_t>> eb, ea;
   collect(*tb, r.area_before, vb, eb);
   collect(*ta, r.area_after, va, ea);
   if (r.area_before.size() != r.area_after.size()) r.same_label_pairs = false;
@@ -141,14 +143,20 @@ absl::StatusOr<InvariantReport> CompareTopology(const SegmentedMesh& before,
   }
   for (size_t v = 0; v < nv; ++v)
     if (vb[v] != va[v]) ++r.vertex_patch_mismatches;
+  auto pairs_on = [](const std::vector<std::pair<uint64_t, uint64_t>>& e, uint64_t ek) {
+    auto lo = std::lower_bound(e.begin(), e.end(), std::pair<uint64_t, uint64_t>(ek, 0));
+    auto hi = lo;
+    while (hi != e.end() && hi->first == ek) ++hi;
+    return std::pair{lo, hi};
+  };
   for (uint64_t ek : iface.curve_edges) {
-    auto ib = eb.find(ek), ia = ea.find(ek);
-    const bool hb = ib != eb.end(), ha = ia != ea.end();
-    if (hb != ha || (hb && ib->second != ia->second)) ++r.curve_edges_changed;
+    const auto [b0, b1] = pairs_on(eb, ek);
+    const auto [a0, a1] = pairs_on(ea, ek);
+    if (!std::equal(b0, b1, a0, a1)) ++r.curve_edges_changed;
   }
 
   // New interface triangles against input ones of the same pair sharing a vertex.
-  absl::flat_hash_map<uint64_t, int> old_index;  // hash of sorted triple + pair -> present
+  std::vector<std::pair<uint64_t, int>> old_index;  // (hash of sorted triple + pair, triangle)
   auto tri_key = [](const IfaceTri& t) {
     uint64_t h = 1469598103934665603ull;
     for (int32_t x : {t.v[0], t.v[1], t.v[2], t.lo, t.hi}) h = (h ^ uint32_t(x)) * 1099511628211ull;
@@ -156,12 +164,15 @@ absl::StatusOr<InvariantReport> CompareTopology(const SegmentedMesh& before,
   };
   std::vector<std::vector<int32_t>> old_at_vertex(nv);
   for (size_t i = 0; i < tb->size(); ++i) {
-    old_index[tri_key((*tb)[i])] = static_cast<int>(i);
+    old_index.emplace_back(tri_key((*tb)[i]), static_cast<int>(i));
     for (int32_t v : (*tb)[i].v) old_at_vertex[v].push_back(static_cast<int32_t>(i));
   }
+  std::sort(old_index.begin(), old_index.end());
   for (const IfaceTri& t : *ta) {
-    auto it = old_index.find(tri_key(t));
-    if (it != old_index.end() && (*tb)[it->second].v == t.v) continue;
+    // The last input triangle of that hash (as a map assigned in input order would keep).
+    const uint64_t key = tri_key(t);
+    auto it = std::upper_bound(old_index.begin(), old_index.end(), std::pair<uint64_t, int>(key, INT_MAX));
+    if (it != old_index.begin() && (--it)->first == key && (*tb)[it->second].v == t.v) continue;
     ++r.interface_triangles_new;
     double best = 180.0;
     for (int32_t v : t.v)

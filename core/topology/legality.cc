@@ -1,5 +1,6 @@
 #include "core/topology/legality.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/mesh/orientation.h"
@@ -31,15 +32,17 @@ const char* OpName(Op op) {
 }
 
 void VolumeBudget::Init(const MutableMesh& m, double relative) {
-  index_.clear();
-  std::vector<double> volume;
+  labels_.clear();
+  for (int32_t t = 0; t < m.num_slots(); ++t)
+    if (m.alive(t) && (labels_.empty() || labels_.back() != m.label(t))) labels_.push_back(m.label(t));
+  std::sort(labels_.begin(), labels_.end());
+  labels_.erase(std::unique(labels_.begin(), labels_.end()), labels_.end());
+  std::vector<double> volume(labels_.size(), 0.0);
   for (int32_t t = 0; t < m.num_slots(); ++t) {
     if (!m.alive(t)) continue;
-    auto [it, inserted] = index_.try_emplace(m.label(t), static_cast<int>(volume.size()));
-    if (inserted) volume.push_back(0);
     const Tet& v = m.tet(t);
     const auto& p = m.points();
-    volume[it->second] += SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
+    volume[Index(m.label(t))] += SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
   }
   budget_.resize(volume.size());
   for (size_t i = 0; i < volume.size(); ++i) budget_[i] = relative * std::abs(volume[i]);
@@ -47,8 +50,8 @@ void VolumeBudget::Init(const MutableMesh& m, double relative) {
 }
 
 int VolumeBudget::Index(int32_t label) const {
-  auto it = index_.find(label);
-  return it == index_.end() ? -1 : it->second;
+  auto it = std::lower_bound(labels_.begin(), labels_.end(), label);
+  return it != labels_.end() && *it == label ? static_cast<int>(it - labels_.begin()) : -1;
 }
 
 bool VolumeBudget::Allows(int32_t label, double delta) const {

@@ -8,7 +8,6 @@
 #include <limits>
 #include <vector>
 
-#include "absl/container/flat_hash_map.h"
 #include "core/interfaces/interface_structure.h"
 #include "core/topology/mutable_mesh.h"
 
@@ -65,7 +64,9 @@ class VolumeBudget {
 
  private:
   int Index(int32_t label) const;
-  absl::flat_hash_map<int32_t, int> index_;
+  // The labels, sorted: a label's index is its position (a std::vector, not absl's map, whose
+  // growth does not survive std::bad_alloc in absl 20220623).
+  std::vector<int32_t> labels_;
   std::vector<double> budget_, net_;
 };
 
