@@ -2,33 +2,17 @@
 // std::bad_alloc, for every n up to the number a successful read makes, the read either throws
 // std::bad_alloc (caught by its caller: the server fails that submit or job) or returns a status,
 // and the process goes on (no corrupted container freeing a bad pointer). This binary replaces
-// operator new. Also the gmsh reader's sparse node tags (looked up through sorted pairs).
+// operator new (support/alloc_hook.h). Also the gmsh reader's sparse node tags (looked up
+// through sorted pairs).
 #include <algorithm>
-#include <atomic>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <new>
 #include <sstream>
 #include <string>
 
 #include "core/io/mesh_io.h"
 #include "gtest/gtest.h"
-
-namespace {
-// When > 0: the allocation that brings g_count to g_fail_at throws.
-std::atomic<int64_t> g_fail_at{0};
-std::atomic<int64_t> g_count{0};
-}  // namespace
-
-void* operator new(std::size_t n) {
-  const int64_t at = g_fail_at.load(std::memory_order_relaxed);
-  if (at > 0 && g_count.fetch_add(1, std::memory_order_relaxed) + 1 == at) throw std::bad_alloc();
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+#include "support/alloc_hook.h"
 
 namespace tetflow {
 namespace {
@@ -90,23 +74,23 @@ TEST(IoAllocFailure, GmshSparseNodeTagsAreFound) {
 constexpr int64_t kMaxPoints = 1500;
 
 void EveryAllocationMayFail(const std::string& bytes, const std::string& name) {
-  g_count = 0;
-  g_fail_at = INT64_MAX;  // count only
+  alloc_hook::count = 0;
+  alloc_hook::fail_at = INT64_MAX;  // count only
   const absl::StatusCode code = ReadMeshFromBytes(bytes, name).status().code();
-  const int64_t total = g_count.load();
-  g_fail_at = 0;
+  const int64_t total = alloc_hook::count.load();
+  alloc_hook::fail_at = 0;
   ASSERT_GT(total, 5) << name;
   const int64_t stride = std::max<int64_t>(1, total / kMaxPoints);
   int thrown = 0;
   for (int64_t n = 1; n <= total; n += stride) {
-    g_count = 0;
-    g_fail_at = n;
+    alloc_hook::count = 0;
+    alloc_hook::fail_at = n;
     try {
       ReadMeshFromBytes(bytes, name).IgnoreError();
     } catch (const std::bad_alloc&) {
       ++thrown;
     }
-    g_fail_at = 0;
+    alloc_hook::fail_at = 0;
   }
   EXPECT_GT(thrown, 0) << name << ": no allocation failed: the test shows nothing";
   // And the process is sound afterwards.

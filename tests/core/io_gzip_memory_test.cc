@@ -2,34 +2,15 @@
 // bomb is refused without any allocation of the budget's size, and a good file's largest
 // allocation is its decoded size, not a doubling buffer's next power of two. Both readers:
 // bytes in memory (the server's submit) and a file (the CLI). This binary replaces operator new
-// to record the largest allocation.
-#include <atomic>
-#include <cstdlib>
+// (support/alloc_hook.h) to record the largest allocation.
 #include <fstream>
-#include <new>
 #include <string>
 
 #include "absl/strings/str_cat.h"
 #include "core/io/mesh_io.h"
 #include "gtest/gtest.h"
+#include "support/alloc_hook.h"
 #include "support/test_support.h"
-
-namespace {
-std::atomic<bool> g_track{false};
-std::atomic<size_t> g_largest{0};
-}  // namespace
-
-void* operator new(std::size_t n) {
-  if (g_track.load(std::memory_order_relaxed)) {
-    size_t seen = g_largest.load(std::memory_order_relaxed);
-    while (n > seen && !g_largest.compare_exchange_weak(seen, n)) {
-    }
-  }
-  if (void* p = std::malloc(n ? n : 1)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace tetflow {
 namespace {
@@ -39,11 +20,11 @@ constexpr int64_t kMiB = 1 << 20;
 // The largest single allocation made by fn().
 template <typename F>
 size_t LargestAllocation(F&& fn) {
-  g_largest = 0;
-  g_track = true;
+  alloc_hook::largest = 0;
+  alloc_hook::track_largest = true;
   fn();
-  g_track = false;
-  return g_largest.load();
+  alloc_hook::track_largest = false;
+  return alloc_hook::largest.load();
 }
 
 std::string WriteTemp(const std::string& name, const std::string& bytes) {
