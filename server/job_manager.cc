@@ -87,14 +87,16 @@ void JobManager::Log(const v1::Job& job, v1::JobState from, const std::string& w
                what.empty() ? "" : ": ", what.c_str());
 }
 
-absl::Status JobManager::AppendLocked(StoredJob& job, v1::JobEvent event) {
+absl::Status JobManager::AppendLocked(StoredJob& job, v1::JobEvent event, const std::string* publish) {
   const int64_t seq = job.job.last_sequence() + 1;
   event.set_job_id(job.job.job_id());
   event.set_sequence(seq);
   SetNow(event.mutable_time());
   v1::Job before = job.job;
   job.job.set_last_sequence(seq);
-  if (absl::Status s = store_->AppendEvent(event, &job); !s.ok()) {
+  absl::Status s = publish ? store_->AppendEventAndPublish(event, job, *publish, "result")
+                            : store_->AppendEvent(event, &job);
+  if (!s.ok()) {
     job.job = std::move(before);
     return s;
   }
@@ -107,8 +109,8 @@ absl::Status JobManager::AppendLocked(StoredJob& job, v1::JobEvent event) {
   return absl::OkStatus();
 }
 
-absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to,
-                                          const std::string& reason, absl::Status error) {
+absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to, const std::string& reason,
+                                          absl::Status error, const std::string* publish) {
   const v1::JobState from = job.job.state();
   const double ran = from == v1::RUNNING ? SecondsSince(job.job.start_time()) : 0;
   job.job.set_state(to);
@@ -135,7 +137,7 @@ absl::Status JobManager::TransitionLocked(StoredJob& job, v1::JobState to,
   if (IsTerminal(to)) job.job.clear_remaining_seconds();
   if (to == v1::SUCCEEDED) job.job.set_progress(1);
   if (IsTerminal(to)) SetNow(job.job.mutable_end_time());
-  absl::Status s = AppendLocked(job, std::move(ev));
+  absl::Status s = AppendLocked(job, std::move(ev), publish);
   if (!s.ok()) {
     job.job.set_state(from);
     return s;
@@ -641,8 +643,14 @@ void JobManager::RunOne(const std::string& job_id) {
       Isolated("the job", [&] { return runner_(work, on_step, cancelled, &result); });
   if (shared_ && status.ok() && run->stop.load() == int(Stop::kNone)) RenewOnce();  // still ours?
   const Stop stop = Stop(run->stop.load());
+  // A shared store's result is stored under a name of this attempt's and becomes the job's
+  // result with its outcome, in one transaction fenced like every event: should this server
+  // have stalled past its lease here, the attempt that took over keeps its result.
+  const std::string result_name = shared_ ? absl::StrCat("result-attempt", attempt) : "result";
+  bool staged = false;
   if (status.ok() && stop != Stop::kDelete && stop != Stop::kLost) {
-    status = Isolated("storing the result", [&] { return store_->PutBlob(job_id, "result", result); });
+    status = Isolated("storing the result", [&] { return store_->PutBlob(job_id, result_name, result); });
+    staged = shared_ && status.ok();
   }
   result.clear();
   result.shrink_to_fit();
@@ -690,8 +698,9 @@ void JobManager::RunOne(const std::string& job_id) {
   // disk may free up, so the write is retried for a while (outside the lock) before giving up
   // (the job is then RUNNING in the store and re-run at the next start).
   absl::Status s;
+  const std::string* publish = staged && to == v1::SUCCEEDED ? &result_name : nullptr;
   for (int attempt = 0; attempt < 20; ++attempt) {
-    s = TransitionLocked(j, to, reason, error);
+    s = TransitionLocked(j, to, reason, error, publish);
     if (s.ok() || stopping_) break;
     if (shared_ && (absl::IsAborted(s) || absl::IsNotFound(s))) break;  // taken over or deleted
     std::fprintf(stderr, "tetflow-server: job %s: storing outcome (try %d): %s\n", job_id.c_str(),
@@ -703,6 +712,7 @@ void JobManager::RunOne(const std::string& job_id) {
   if (!s.ok())
     std::fprintf(stderr, "tetflow-server: job %s: storing outcome: %s\n", job_id.c_str(),
                  s.ToString().c_str());
+  if (staged && (!s.ok() || !publish)) store_->DeleteBlob(job_id, result_name).IgnoreError();
 }
 
 void JobManager::Shutdown(absl::Duration grace) {

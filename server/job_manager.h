@@ -143,9 +143,10 @@ class JobManager {
   void RunOne(const std::string& job_id);
   // Appends a state-change (or step) event and stores `job` with it; updates the in-memory
   // sequence map and wakes watchers. Called with mu_ held.
-  absl::Status AppendLocked(StoredJob& job, v1::JobEvent event);
+  // `publish` (shared store): the staged blob that becomes the job's result with this event.
+  absl::Status AppendLocked(StoredJob& job, v1::JobEvent event, const std::string* publish = nullptr);
   absl::Status TransitionLocked(StoredJob& job, v1::JobState to, const std::string& reason,
-                                absl::Status error);
+                                absl::Status error, const std::string* publish = nullptr);
   void Log(const v1::Job& job, v1::JobState from, const std::string& what) const;
 
   JobStore* const store_;

@@ -85,6 +85,16 @@ class JobStore {
   // ABORTED when that sequence is already stored (another server wrote the job since it was
   // read: the caller's copy is stale) and NOT_FOUND when the job was deleted.
   virtual absl::Status AppendEvent(const v1::JobEvent& event, const StoredJob* job) = 0;
+  // AppendEvent(event, &job) and, in the same transaction, makes the blob `staged` (stored
+  // before with PutBlob) the job's blob `name`, replacing the one there. Fenced like
+  // AppendEvent: a writer whose copy is stale (another server took the job over and stored
+  // that sequence) gets ABORTED and changes nothing, so a server that stalled past its lease
+  // cannot overwrite the result of the attempt that took over. Shared stores only (the
+  // embedded store's one server writes its result, then its outcome).
+  virtual absl::Status AppendEventAndPublish(const v1::JobEvent& /*event*/, const StoredJob& /*job*/,
+                                             const std::string& /*staged*/, const std::string& /*name*/) {
+    return absl::UnimplementedError("this job store has no shared queue");
+  }
   // Events of a job with sequence > after_sequence, ascending, at most `limit`.
   virtual absl::StatusOr<std::vector<v1::JobEvent>> ReadEvents(const std::string& job_id,
                                                                 int64_t after_sequence,

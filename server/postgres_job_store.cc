@@ -333,23 +333,23 @@ absl::Status PostgresJobStore::UpdateJob(const StoredJob& job) {
   return absl::OkStatus();
 }
 
-absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const StoredJob* job) {
-  Borrowed held(this);
-  pg_conn* const conn_ = held.get();
+namespace {
+
+// The event and, with it, the job's record: one statement, so one transaction (or a part of
+// the caller's). A lease lives while the job is RUNNING (or claimed and still QUEUED): storing
+// QUEUED (a re-queue, the submit event) or a terminal state frees it. A cancel request
+// outlives a re-queue (its next server cancels it at once) and ends with the job.
+// pg_notify is sent at commit: a watcher woken by it finds the event stored.
+absl::Status StoreEvent(pg_conn* conn, const std::string& where, const v1::JobEvent& event, const StoredJob* job) {
   absl::StatusOr<PGresult*> r;
   if (job == nullptr) {
-    // pg_notify is sent at commit: a watcher woken by it finds the event stored.
-    r = Exec(conn_, where_, "insert event",
+    r = Exec(conn, where, "insert event",
              "WITH ev AS (INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea) "
              "RETURNING job_id) "
              "SELECT pg_notify('tetflow_events', ev.job_id || ' ' || $2::bigint || ' 0') FROM ev",
              {Bin(event.job_id()), Num(event.sequence()), Bin(event.SerializeAsString())});
   } else {
-    // One statement, so one transaction: the event and the record, or neither. A lease lives
-    // while the job is RUNNING (or claimed and still QUEUED): storing QUEUED (a re-queue, the
-    // submit event) or a terminal state frees it. A cancel request outlives a re-queue (its
-    // next server cancels it at once) and ends with the job.
-    r = Exec(conn_, where_, "store event",
+    r = Exec(conn, where, "store event",
              "WITH ev AS (INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea) "
              "RETURNING job_id), "
              "up AS (UPDATE jobs SET state = $4::integer, data = $5::bytea, "
@@ -370,9 +370,55 @@ absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const Stor
       return absl::NotFoundError(absl::StrCat("job '", event.job_id(), "' not found (deleted?)"));
     return r.status();
   }
-  Result res(*r);
-  if (job != nullptr && res.rows() != 1)
+  const int rows = PQntuples(*r);
+  PQclear(*r);
+  if (job != nullptr && rows != 1)
     return absl::NotFoundError(absl::StrCat("job '", event.job_id(), "' not found (deleted?)"));
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const StoredJob* job) {
+  Borrowed held(this);
+  return StoreEvent(held.get(), where_, event, job);
+}
+
+absl::Status PostgresJobStore::AppendEventAndPublish(const v1::JobEvent& event, const StoredJob& job,
+                                                     const std::string& staged, const std::string& name) {
+  const std::string& id = job.job.job_id();
+  if (!SafeName(id) || !SafeName(staged) || !SafeName(name))
+    return absl::InvalidArgumentError(absl::StrCat("bad blob name '", id, "/", staged, "' or '", name, "'"));
+  Borrowed held(this);
+  pg_conn* const conn_ = held.get();
+  auto step = [&](const char* what, const char* sql, std::vector<Param> p, int* rows = nullptr) -> absl::Status {
+    auto r = Exec(conn_, where_, what, sql, p);
+    if (!r.ok()) return r.status();
+    if (rows) *rows = PQntuples(*r);
+    PQclear(*r);
+    return absl::OkStatus();
+  };
+  if (auto s = step("store outcome", "BEGIN", {}); !s.ok()) return s;
+  auto fail = [&](absl::Status s) {
+    step("rollback", "ROLLBACK", {}).IgnoreError();
+    return s;
+  };
+  // The event first: a stale writer collides on its sequence here, before any blob is touched.
+  if (auto s = StoreEvent(conn_, where_, event, &job); !s.ok()) return fail(s);
+  if (auto s = step("store outcome", "DELETE FROM blobs WHERE job_id = $1::text AND name = $2::text",
+                    {Bin(id), Bin(name)});
+      !s.ok())
+    return fail(s);
+  int renamed = 0;
+  if (auto s = step("store outcome",
+                    "UPDATE blobs SET name = $3::text WHERE job_id = $1::text AND name = $2::text RETURNING chunk",
+                    {Bin(id), Bin(staged), Bin(name)}, &renamed);
+      !s.ok())
+    return fail(s);
+  if (renamed == 0)
+    return fail(absl::FailedPreconditionError(
+        absl::StrCat("job '", id, "': no stored ", staged, " to publish as its ", name)));
+  if (auto s = step("store outcome", "COMMIT", {}); !s.ok()) return fail(s);
   return absl::OkStatus();
 }
 

@@ -43,6 +43,9 @@ class PostgresJobStore : public JobStore {
                                             const std::string& request_id) override;
   absl::Status UpdateJob(const StoredJob& job) override;
   absl::Status AppendEvent(const v1::JobEvent& event, const StoredJob* job) override;
+  // One transaction: the event first (a stale writer stops there), then the blob's rename.
+  absl::Status AppendEventAndPublish(const v1::JobEvent& event, const StoredJob& job, const std::string& staged,
+                                     const std::string& name) override;
   absl::StatusOr<std::vector<v1::JobEvent>> ReadEvents(const std::string& job_id,
                                                         int64_t after_sequence,
                                                         int limit) override;

@@ -165,6 +165,8 @@ TEST_F(PostgresJobManagerTest, TwoServersShareOneQueueAndRunEachJobOnce) {
     const v1::Job j = WaitState(*b.store, id, v1::SUCCEEDED);
     EXPECT_EQ(j.attempts(), 1) << id;
     EXPECT_EQ(*b.store->GetBlob(id, "result"), "result of " + id);
+    // Published with the outcome from the attempt's own name, which is gone.
+    EXPECT_TRUE(absl::IsNotFound(b.store->GetBlob(id, "result-attempt1").status()));
     EXPECT_EQ(runs.Get(runs.started, id), 1) << id;
     const auto ev = Events(*b.store, id);
     ASSERT_EQ(ev.size(), 6u) << id;  // QUEUED, RUNNING, 3 steps, SUCCEEDED

@@ -48,6 +48,18 @@ absl::Status Append(JobStore& s, StoredJob& j, v1::JobState state) {
   return s.AppendEvent(e, &j);
 }
 
+// Stores SUCCEEDED (event and record) and makes `staged` the job's result, as a server that
+// finished a run does.
+absl::Status Publish(JobStore& s, StoredJob j, const std::string& staged) {
+  j.job.set_state(v1::SUCCEEDED);
+  j.job.set_last_sequence(j.job.last_sequence() + 1);
+  v1::JobEvent e;
+  e.set_job_id(j.job.job_id());
+  e.set_sequence(j.job.last_sequence());
+  e.mutable_state_change()->set_state(v1::SUCCEEDED);
+  return s.AppendEventAndPublish(e, j, staged, "result");
+}
+
 class PostgresJobStoreTest : public PostgresTest {
  protected:
   std::unique_ptr<PostgresJobStore> Open() {
@@ -344,6 +356,28 @@ TEST_F(PostgresJobStoreTest, ClaimsTakeTheOldestFreeJobOnceUnderALease) {
   EXPECT_TRUE(b->RenewLeases("B", absl::Seconds(30))->empty());
   EXPECT_TRUE(absl::IsAborted(Append(*b, q1, v1::SUCCEEDED)));
   EXPECT_EQ(*b->ClaimNext("B", absl::Seconds(30)), "q1");
+
+  // Result fencing. The attempt that took over (attempt 2) stores its result with its outcome;
+  // the stalled run of attempt 1 (its copy stale) wakes up and tries the same: refused, and
+  // attempt 2's result is kept.
+  StoredJob second = *b->GetJob("q1");
+  ASSERT_TRUE(Append(*b, second, v1::RUNNING).ok());
+  ASSERT_TRUE(b->PutBlob("q1", "result-attempt2", "new").ok());
+  // Nothing staged under that name: refused, and nothing of the outcome stored.
+  EXPECT_TRUE(absl::IsFailedPrecondition(Publish(*b, second, "result-attempt9")));
+  EXPECT_EQ(b->GetJob("q1")->job.state(), v1::RUNNING);
+  second = *b->GetJob("q1");
+  ASSERT_TRUE(Publish(*b, second, "result-attempt2").ok());
+  EXPECT_EQ(*a->GetBlob("q1", "result"), "new");
+  EXPECT_TRUE(absl::IsNotFound(a->GetBlob("q1", "result-attempt2").status()));
+  EXPECT_EQ(a->GetJob("q1")->job.state(), v1::SUCCEEDED);
+  StoredJob stale = *a->GetJob("q1");
+  stale.job.set_state(v1::RUNNING);
+  stale.job.set_last_sequence(2);  // what attempt 1 last stored
+  ASSERT_TRUE(b->PutBlob("q1", "result-attempt1", "old").ok());
+  EXPECT_TRUE(absl::IsAborted(Publish(*b, stale, "result-attempt1")));
+  EXPECT_EQ(*a->GetBlob("q1", "result"), "new");
+  EXPECT_EQ(a->GetJob("q1")->job.state(), v1::SUCCEEDED);
 }
 
 TEST_F(PostgresJobStoreTest, ConcurrentClaimersNeverShareAJob) {
