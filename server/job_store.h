@@ -12,6 +12,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "absl/time/time.h"
 #include "tetflow/v1/tetflow.pb.h"
 
@@ -113,6 +114,14 @@ class JobStore {
                                const std::string& data) = 0;
   virtual absl::StatusOr<std::string> GetBlob(const std::string& job_id,
                                               const std::string& name) = 0;
+  // The blob in pieces, in order, each handed to `sink` (whose error stops the read and is
+  // returned): a store that holds meshes in chunks needs no copy of the whole mesh for it.
+  virtual absl::Status ReadBlob(const std::string& job_id, const std::string& name,
+                                const std::function<absl::Status(absl::string_view)>& sink) {
+    auto b = GetBlob(job_id, name);
+    if (!b.ok()) return b.status();
+    return sink(*b);
+  }
   // Removes one blob; OK when it did not exist.
   virtual absl::Status DeleteBlob(const std::string& job_id, const std::string& name) = 0;
   virtual absl::StatusOr<TenantUsage> Usage(const std::string& owner) = 0;

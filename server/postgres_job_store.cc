@@ -188,6 +188,8 @@ PostgresJobStore::~PostgresJobStore() {
 
 namespace {
 
+absl::Status ResultError(pg_conn* conn, const PGresult* r, const std::string& where, const char* what);
+
 // Runs `sql` on `conn` with `params`; binary results. SQLSTATE class 23 (integrity) is told
 // apart, so that callers can say "already there" or "gone".
 absl::StatusOr<PGresult*> Exec(pg_conn* conn, const std::string& where, const char* what,
@@ -208,12 +210,18 @@ absl::StatusOr<PGresult*> Exec(pg_conn* conn, const std::string& where, const ch
                                               lens.data(), fmts.data(), 1);
   const ExecStatusType st = r ? PQresultStatus(r) : PGRES_FATAL_ERROR;
   if (st == PGRES_COMMAND_OK || st == PGRES_TUPLES_OK) return r;
+  absl::Status s = ResultError(conn, r, where, what);
+  PQclear(r);
+  return s;
+}
+
+// The error of a failed statement (`r` may be null).
+absl::Status ResultError(pg_conn* conn, const PGresult* r, const std::string& where, const char* what) {
   const char* state = r ? PQresultErrorField(r, PG_DIAG_SQLSTATE) : nullptr;
   const std::string code = state ? state : "";
   const std::string msg = absl::StrCat(
       "job store (", where, "): ", what, ": ",
       absl::StripTrailingAsciiWhitespace(r ? PQresultErrorMessage(r) : PQerrorMessage(conn)));
-  PQclear(r);
   if (code == "23505") return absl::AlreadyExistsError(msg);
   if (code == "23503") return absl::NotFoundError(msg);
   if (PQstatus(conn) != CONNECTION_OK || absl::StartsWith(code, "08")) return absl::UnavailableError(msg);
@@ -538,19 +546,60 @@ absl::Status PostgresJobStore::PutBlob(const std::string& job_id, const std::str
 absl::StatusOr<std::string> PostgresJobStore::GetBlob(const std::string& job_id, const std::string& name) {
   if (!SafeName(job_id) || !SafeName(name))
     return absl::InvalidArgumentError(absl::StrCat("bad blob name '", job_id, "/", name, "'"));
-  Borrowed held(this);
-  pg_conn* const conn_ = held.get();
-  TETFLOW_PG_RUN(q, "read mesh",
-                 "SELECT data, chunk::bigint FROM blobs WHERE job_id = $1::text AND name = $2::text ORDER BY chunk",
-                 Bin(job_id), Bin(name));
-  if (q.rows() == 0) return absl::NotFoundError(absl::StrCat("job '", job_id, "' has no stored ", name));
   std::string out;
-  for (int i = 0; i < q.rows(); ++i) {
-    if (q.int64(i, 1) != i)
-      return absl::DataLossError(absl::StrCat("job '", job_id, "': stored ", name, " lacks chunk ", i));
-    out += q.bytes(i, 0);
+  {
+    // The size first (octet_length does not read the chunks), so that the string is allocated
+    // once: appending with doubling would hold up to twice the mesh while it grows.
+    Borrowed held(this);
+    pg_conn* const conn_ = held.get();
+    TETFLOW_PG_RUN(q, "mesh size",
+                   "SELECT coalesce(sum(octet_length(data)), 0)::bigint FROM blobs WHERE job_id = $1::text AND name = $2::text",
+                   Bin(job_id), Bin(name));
+    out.reserve(size_t(std::max<int64_t>(0, q.int64(0, 0))));
   }
+  absl::Status s = ReadBlob(job_id, name, [&](absl::string_view chunk) {
+    out.append(chunk.data(), chunk.size());
+    return absl::OkStatus();
+  });
+  if (!s.ok()) return s;
   return out;
+}
+
+absl::Status PostgresJobStore::ReadBlob(const std::string& job_id, const std::string& name,
+                                        const std::function<absl::Status(absl::string_view)>& sink) {
+  if (!SafeName(job_id) || !SafeName(name))
+    return absl::InvalidArgumentError(absl::StrCat("bad blob name '", job_id, "/", name, "'"));
+  Borrowed held(this);
+  pg_conn* const conn = held.get();
+  if (PQstatus(conn) != CONNECTION_OK) PQreset(conn);
+  const char* what = "read mesh";
+  const char* vals[] = {job_id.c_str(), name.c_str()};
+  const int lens[] = {int(job_id.size()), int(name.size())}, fmts[] = {1, 1};
+  if (PQsendQueryParams(conn,
+                        "SELECT data, chunk::bigint FROM blobs WHERE job_id = $1::text AND name = $2::text ORDER BY chunk",
+                        2, nullptr, vals, lens, fmts, 1) != 1)
+    return ResultError(conn, nullptr, where_, what);
+  PQsetSingleRowMode(conn);
+  // Every result is read, also after an error or a refusal of the sink: the connection goes
+  // back to the pool idle.
+  absl::Status s;
+  int64_t next = 0;
+  while (PGresult* r = PQgetResult(conn)) {
+    Result row(r);
+    const ExecStatusType st = PQresultStatus(r);
+    if (st == PGRES_TUPLES_OK) continue;  // the end
+    if (!s.ok()) continue;
+    if (st != PGRES_SINGLE_TUPLE) {
+      s = ResultError(conn, r, where_, what);
+    } else if (row.int64(0, 1) != next) {
+      s = absl::DataLossError(absl::StrCat("job '", job_id, "': stored ", name, " lacks chunk ", next));
+    } else {
+      ++next;
+      s = sink(absl::string_view(PQgetvalue(r, 0, 0), size_t(PQgetlength(r, 0, 0))));
+    }
+  }
+  if (s.ok() && next == 0) return absl::NotFoundError(absl::StrCat("job '", job_id, "' has no stored ", name));
+  return s;
 }
 
 absl::Status PostgresJobStore::DeleteBlob(const std::string& job_id, const std::string& name) {

@@ -55,7 +55,11 @@ class PostgresJobStore : public JobStore {
   absl::Status DeleteJob(const std::string& job_id) override;
   absl::Status PutBlob(const std::string& job_id, const std::string& name,
                        const std::string& data) override;
+  // Chunk rows are fetched one at a time (libpq's single-row mode): reading a mesh holds it
+  // once (GetBlob's string) or not at all (ReadBlob), plus one chunk.
   absl::StatusOr<std::string> GetBlob(const std::string& job_id, const std::string& name) override;
+  absl::Status ReadBlob(const std::string& job_id, const std::string& name,
+                        const std::function<absl::Status(absl::string_view)>& sink) override;
   absl::Status DeleteBlob(const std::string& job_id, const std::string& name) override;
   absl::StatusOr<TenantUsage> Usage(const std::string& owner) override;
   // Other servers may be between storing an input and its job row: only blobs older than an

@@ -184,6 +184,31 @@ TEST_F(PostgresJobStoreTest, MeshesAreChunkedAndWholeOrAbsent) {
   EXPECT_EQ(rows, "4");
   EXPECT_EQ(*store->GetBlob("m", "input"), big);
   EXPECT_EQ(store->Usage("t")->bytes, int64_t(big.size()));
+  // Read chunk by chunk: four pieces of at most a chunk, in order.
+  std::vector<size_t> pieces;
+  std::string joined;
+  ASSERT_TRUE(store
+                  ->ReadBlob("m", "input",
+                             [&](absl::string_view p) {
+                               pieces.push_back(p.size());
+                               joined.append(p.data(), p.size());
+                               return absl::OkStatus();
+                             })
+                  .ok());
+  const size_t c = PostgresJobStore::kChunkBytes;
+  EXPECT_EQ(pieces, (std::vector<size_t>{c, c, c, c / 2}));
+  EXPECT_TRUE(joined == big);
+  // A reader that stops after the first piece gets its own error, and the connection is left
+  // usable (the rest of the rows was drained).
+  int calls = 0;
+  absl::Status stopped = store->ReadBlob("m", "input", [&](absl::string_view) {
+    ++calls;
+    return absl::CancelledError("client went away");
+  });
+  EXPECT_TRUE(absl::IsCancelled(stopped)) << stopped;
+  EXPECT_EQ(calls, 1);
+  for (int i = 0; i < 5; ++i) EXPECT_EQ(store->GetBlob("m", "input")->size(), big.size());
+  EXPECT_TRUE(absl::IsNotFound(store->ReadBlob("m", "nothing", [](absl::string_view) { return absl::OkStatus(); })));
   // Replaced by a shorter one: no chunk of the old one is left.
   ASSERT_TRUE(store->PutBlob("m", "input", "short").ok());
   EXPECT_EQ(*store->GetBlob("m", "input"), "short");
