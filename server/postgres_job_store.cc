@@ -19,6 +19,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "server/store_keys.h"
 
 namespace tetflow::server {
 namespace {
@@ -30,13 +31,6 @@ struct Param {
 };
 Param Bin(std::string s) { return {std::move(s), true}; }
 Param Num(int64_t v) { return {absl::StrCat(v), false}; }
-
-bool SafeName(const std::string& s) {
-  if (s.empty() || s.size() > 128) return false;
-  for (char c : s)
-    if (!(absl::ascii_isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) return false;
-  return true;
-}
 
 int64_t Millis(absl::Duration d) { return std::max<int64_t>(1, absl::ToInt64Milliseconds(d)); }
 
@@ -446,23 +440,17 @@ absl::StatusOr<std::vector<v1::JobEvent>> PostgresJobStore::ReadEvents(const std
 absl::StatusOr<JobPage> PostgresJobStore::ListJobs(const std::optional<std::string>& owner,
                                                    const std::vector<v1::JobState>& states,
                                                    const std::string& page_token, int page_size) {
-  // As in the SQLite store: a page token is the last job of the previous page (web-safe base64
-  // of its id), resolved within the caller's own jobs.
+  // A page token (store_keys.h) is resolved within the caller's own jobs.
   Borrowed held(this);
   pg_conn* const conn_ = held.get();
   int64_t after = 0;
   if (!page_token.empty()) {
     std::string last_id;
-    const auto bad = [&] {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "bad or expired page_token '", page_token.substr(0, 64), "' (list again from the start)"));
-    };
-    if (page_token.size() > 256 || !absl::WebSafeBase64Unescape(page_token, &last_id) || !SafeName(last_id))
-      return bad();
+    if (absl::Status s = DecodePageToken(page_token, &last_id); !s.ok()) return s;
     TETFLOW_PG_RUN(q, "list jobs",
                    "SELECT seq FROM jobs WHERE job_id = $1::text AND ($2::text = '\x01' OR owner = $2::text)",
                    Bin(last_id), Bin(owner ? *owner : std::string("\x01")));
-    if (q.rows() != 1) return bad();
+    if (q.rows() != 1) return BadPageToken(page_token);
     after = q.int64(0, 0);
   }
   std::string sql = "SELECT seq, owner, data, fingerprint FROM jobs WHERE seq > $1::bigint";
@@ -483,7 +471,7 @@ absl::StatusOr<JobPage> PostgresJobStore::ListJobs(const std::optional<std::stri
   JobPage page;
   for (int i = 0; i < q.rows(); ++i) {
     if (int(page.jobs.size()) == page_size) {
-      page.next_page_token = absl::WebSafeBase64Escape(page.jobs.back().job.job_id());
+      page.next_page_token = PageToken(page.jobs.back().job.job_id());
       break;
     }
     auto j = q.job(i, 1);

@@ -17,6 +17,7 @@
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "server/store_keys.h"
 
 namespace tetflow::server {
 namespace {
@@ -65,13 +66,6 @@ absl::StatusOr<StoredJob> RowToJob(Stmt& st, int owner_col, int data_col) {
   const std::string data = st.ColBlob(data_col);
   if (!j.job.ParseFromString(data)) return absl::DataLossError("job store: unreadable job record");
   return j;
-}
-
-bool SafeName(const std::string& s) {
-  if (s.empty() || s.size() > 128) return false;
-  for (char c : s)
-    if (!(isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_')) return false;
-  return true;
 }
 
 absl::Status FsyncPath(const std::string& path, bool directory) {
@@ -283,24 +277,18 @@ absl::StatusOr<std::vector<v1::JobEvent>> SqliteJobStore::ReadEvents(const std::
 absl::StatusOr<JobPage> SqliteJobStore::ListJobs(const std::optional<std::string>& owner,
                                                  const std::vector<v1::JobState>& states,
                                                  const std::string& page_token, int page_size) {
-  // A page token names the last job of the previous page (web-safe base64 of its id), not a
-  // row number: it says nothing about other tenants' jobs and only resumes the caller's list.
+  // A page token (store_keys.h) is resolved within the caller's own jobs.
   int64_t after = 0;
   if (!page_token.empty()) {
     std::string last_id;
-    const auto bad = [&] {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "bad or expired page_token '", page_token.substr(0, 64), "' (list again from the start)"));
-    };
-    if (page_token.size() > 256 || !absl::WebSafeBase64Unescape(page_token, &last_id) || !SafeName(last_id))
-      return bad();
+    if (absl::Status s = DecodePageToken(page_token, &last_id); !s.ok()) return s;
     std::lock_guard<std::mutex> lock(mu_);
     Stmt q(db_, owner ? "SELECT seq FROM jobs WHERE job_id = ?1 AND owner = ?2"
                       : "SELECT seq FROM jobs WHERE job_id = ?1");
     if (!q.ok()) return q.Error("prepare");
     q.Text(1, last_id);
     if (owner) q.Text(2, *owner);
-    if (q.Step() != SQLITE_ROW) return bad();
+    if (q.Step() != SQLITE_ROW) return BadPageToken(page_token);
     after = q.ColInt(0);
   }
   std::string sql = "SELECT seq, owner, data, fingerprint FROM jobs WHERE seq > ?1";
@@ -321,7 +309,7 @@ absl::StatusOr<JobPage> SqliteJobStore::ListJobs(const std::optional<std::string
   int rc;
   while ((rc = q.Step()) == SQLITE_ROW) {
     if (int(page.jobs.size()) == page_size) {
-      page.next_page_token = absl::WebSafeBase64Escape(page.jobs.back().job.job_id());
+      page.next_page_token = PageToken(page.jobs.back().job.job_id());
       break;
     }
     auto j = RowToJob(q, 1, 2);
