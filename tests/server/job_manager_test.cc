@@ -10,11 +10,14 @@
 #include <gtest/gtest.h>
 
 #include "server/sqlite_job_store.h"
+#include "server_test_util.h"
 #include "support/test_support.h"
 #include "support/wait.h"
 
 namespace tetflow::server {
 namespace {
+
+using testing::NewJob;
 
 using namespace std::chrono_literals;
 using testing::FinishesWithin;
@@ -46,13 +49,6 @@ JobRunner FakeRunner(int steps, std::chrono::milliseconds pause, std::atomic<int
     *result = "result of " + job.job_id();
     return absl::OkStatus();
   };
-}
-
-StoredJob NewJob(const std::string& id, const std::string& req = "") {
-  StoredJob j;
-  j.job.set_job_id(id);
-  j.job.set_request_id(req);
-  return j;
 }
 
 struct Fixture {

@@ -8,29 +8,14 @@
 
 #include "absl/strings/str_cat.h"
 
+#include "server_test_util.h"
 #include "support/test_support.h"
 
 namespace tetflow::server {
 namespace {
 
-StoredJob MakeJob(const std::string& id, const std::string& owner, const std::string& req = "") {
-  StoredJob j;
-  j.owner = owner;
-  j.job.set_job_id(id);
-  j.job.set_request_id(req);
-  j.job.set_state(v1::QUEUED);
-  const std::map<std::string, std::string> options = {{"outer_iterations", "1"}};
-  j.job.mutable_options()->insert(options.begin(), options.end());  // (operator[] trips GCC 12 -Wrestrict)
-  return j;
-}
-
-v1::JobEvent Ev(const std::string& id, int64_t seq, const std::string& step) {
-  v1::JobEvent e;
-  e.set_job_id(id);
-  e.set_sequence(seq);
-  e.mutable_step()->set_step(step);
-  return e;
-}
+using testing::MakeJob;
+using testing::StepEvent;
 
 TEST(SqliteJobStore, CreateGetUpdateAndIdempotencyKey) {
   const std::string dir = testing::TempDir();
@@ -74,12 +59,12 @@ TEST(SqliteJobStore, EventsAreOrderedDenseAndSurviveReopen) {
     StoredJob j = *(*store)->CreateJob(MakeJob("j1", ""), &created);
     for (int s = 1; s <= 10; ++s) {
       j.job.set_last_sequence(s);
-      ASSERT_TRUE((*store)->AppendEvent(Ev("j1", s, absl::StrCat("step", s)), &j).ok());
+      ASSERT_TRUE((*store)->AppendEvent(StepEvent("j1", s, absl::StrCat("step", s)), &j).ok());
     }
     // A duplicate sequence is refused and leaves the job record untouched.
     StoredJob bad = j;
     bad.job.set_last_sequence(99);
-    EXPECT_FALSE((*store)->AppendEvent(Ev("j1", 5, "dup"), &bad).ok());
+    EXPECT_FALSE((*store)->AppendEvent(StepEvent("j1", 5, "dup"), &bad).ok());
     EXPECT_EQ((*store)->GetJob("j1")->job.last_sequence(), 10);
     ASSERT_TRUE((*store)->PutBlob("j1", "input", std::string("abc\0def", 7)).ok());
   }

@@ -14,10 +14,13 @@
 #include "server/job_access.h"
 #include "server/job_manager.h"
 #include "server/postgres_job_store.h"
+#include "server_test_util.h"
 #include "support/wait.h"
 
 namespace tetflow::server {
 namespace {
+
+using testing::NewJob;
 
 using namespace std::chrono_literals;
 using testing::FinishesWithin;
@@ -63,13 +66,6 @@ JobRunner FakeRunner(Runs* runs, const std::string& name, int steps, std::chrono
     ++runs->finished[job.job_id()];
     return absl::OkStatus();
   };
-}
-
-StoredJob NewJob(const std::string& id, const std::string& req = "") {
-  StoredJob j;
-  j.job.set_job_id(id);
-  j.job.set_request_id(req);
-  return j;
 }
 
 // One "server": its own connection and job manager.

@@ -11,31 +11,16 @@
 
 #include "absl/strings/str_cat.h"
 #include "postgres_test_server.h"
+#include "server_test_util.h"
 #include "support/wait.h"
 
 namespace tetflow::server {
 namespace {
 
+using testing::MakeJob;
+using testing::StepEvent;
+
 using testing::PostgresTest;
-
-StoredJob MakeJob(const std::string& id, const std::string& owner, const std::string& req = "") {
-  StoredJob j;
-  j.owner = owner;
-  j.job.set_job_id(id);
-  j.job.set_request_id(req);
-  j.job.set_state(v1::QUEUED);
-  const std::map<std::string, std::string> options = {{"outer_iterations", "1"}};
-  j.job.mutable_options()->insert(options.begin(), options.end());
-  return j;
-}
-
-v1::JobEvent Ev(const std::string& id, int64_t seq, const std::string& step) {
-  v1::JobEvent e;
-  e.set_job_id(id);
-  e.set_sequence(seq);
-  e.mutable_step()->set_step(step);
-  return e;
-}
 
 // Stores event `seq` with `state` (as the job manager does), which frees or keeps the lease.
 absl::Status Append(JobStore& s, StoredJob& j, v1::JobState state) {
@@ -110,15 +95,15 @@ TEST_F(PostgresJobStoreTest, EventsAreDenseAndAStaleWriterIsRefused) {
   StoredJob j = *store->CreateJob(MakeJob("j1", ""), &created);
   for (int s = 1; s <= 10; ++s) {
     j.job.set_last_sequence(s);
-    ASSERT_TRUE(store->AppendEvent(Ev("j1", s, absl::StrCat("step", s)), &j).ok());
+    ASSERT_TRUE(store->AppendEvent(StepEvent("j1", s, absl::StrCat("step", s)), &j).ok());
   }
   // A writer whose copy is stale (another server stored event 5 already) gets ABORTED, and the
   // record is untouched.
   StoredJob bad = j;
   bad.job.set_last_sequence(99);
-  EXPECT_TRUE(absl::IsAborted(store->AppendEvent(Ev("j1", 5, "dup"), &bad)));
+  EXPECT_TRUE(absl::IsAborted(store->AppendEvent(StepEvent("j1", 5, "dup"), &bad)));
   EXPECT_EQ(store->GetJob("j1")->job.last_sequence(), 10);
-  EXPECT_TRUE(absl::IsNotFound(store->AppendEvent(Ev("nope", 1, "x"), nullptr)));
+  EXPECT_TRUE(absl::IsNotFound(store->AppendEvent(StepEvent("nope", 1, "x"), nullptr)));
   store.reset();
   store = Open();  // what a restart sees
   auto ev = store->ReadEvents("j1", 3, 4);
@@ -290,7 +275,7 @@ TEST_F(PostgresJobStoreTest, ReconnectsAfterTheDatabaseRestarts) {
   bool created;
   StoredJob n = *other->CreateJob(MakeJob("n", ""), &created);
   ASSERT_TRUE(Append(*other, n, v1::QUEUED).ok());
-  ASSERT_TRUE(other->AppendEvent(Ev("n", 2, "input"), nullptr).ok());
+  ASSERT_TRUE(other->AppendEvent(StepEvent("n", 2, "input"), nullptr).ok());
   ASSERT_TRUE(testing::WaitFor([&] { return changes.Has("n", 1, v1::QUEUED) && changes.Has("n", 2); },
                                "another server's events to be notified"));
   ASSERT_TRUE(other->DeleteJob("n").ok());

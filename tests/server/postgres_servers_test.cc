@@ -2,11 +2,7 @@
 // the test: kill -9 the server running a job and another server takes it over (attempt 2);
 // watched from a second server across the kill, cancelled from the third; a job submitted to
 // one server is run once and fetched from another; every job's events dense.
-#include <fcntl.h>
-#include <poll.h>
 #include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <thread>
@@ -26,74 +22,12 @@ namespace {
 using namespace std::chrono_literals;
 using testing::Ctx;
 
-int TwoLabels(int i, int, int) { return i < 2 ? 1 : 2; }
+using testing::GetJob;
+using testing::TwoLabels;
 
-// tetflow-server as a child process; the address from its "listening on" line (bounded wait).
-class ServerProcess {
- public:
-  bool Start(const std::vector<std::string>& args) {
-    int out[2];
-    if (pipe(out) != 0) return false;
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out[1], 1);
-      close(out[0]);
-      close(out[1]);
-      static std::string bin = TETFLOW_SERVER_BINARY;
-      std::vector<char*> argv = {bin.data()};
-      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(bin.c_str(), argv.data());
-      _exit(127);
-    }
-    close(out[1]);
-    out_ = out[0];
-    const auto until = std::chrono::steady_clock::now() + testing::kWaitLimit;
-    std::string text;
-    for (;;) {
-      if (const size_t nl = text.find('\n'); nl != std::string::npos) {
-        const std::string l = text.substr(0, nl);
-        text.erase(0, nl + 1);
-        if (absl::StartsWith(l, "listening on ")) {
-          address_ = l.substr(13);
-          return true;
-        }
-        continue;
-      }
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
-      pollfd p{out_, POLLIN, 0};
-      if (left.count() <= 0 || poll(&p, 1, int(left.count())) <= 0) return false;
-      char buf[256];
-      const ssize_t n = read(out_, buf, sizeof buf);
-      if (n <= 0) return false;
-      text.append(buf, size_t(n));
-    }
-  }
-  // Sends `sig` and returns the exit status (-signal when killed); bounded.
-  int Signal(int sig) {
-    if (pid_ <= 0) return 0;
-    kill(pid_, sig);
-    int st = 0;
-    const bool exited = testing::WaitFor([&] { return waitpid(pid_, &st, WNOHANG) == pid_; },
-                                         "tetflow-server to exit", testing::kWaitLimit, 10ms);
-    EXPECT_TRUE(exited) << "tetflow-server pid " << pid_ << " did not exit on signal " << sig;
-    if (!exited) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, &st, 0);
-    }
-    pid_ = -1;
-    close(out_);
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
-  }
-  ~ServerProcess() {
-    if (pid_ > 0) Signal(SIGKILL);
-  }
-  const std::string& address() const { return address_; }
-
- private:
-  pid_t pid_ = -1;
-  int out_ = -1;
-  std::string address_;
+// tetflow-server of this build, as a child process.
+struct ServerProcess : testing::ServerProcess {
+  ServerProcess() : testing::ServerProcess(TETFLOW_SERVER_BINARY) {}
 };
 
 class PostgresServersTest : public testing::PostgresTest {
@@ -103,15 +37,6 @@ class PostgresServersTest : public testing::PostgresTest {
             "--quiet"};
   }
 };
-
-v1::Job Get(v1::Tetflow::Stub& stub, const std::string& id) {
-  auto ctx = Ctx();
-  v1::GetJobRequest r;
-  r.set_job_id(id);
-  v1::Job j;
-  EXPECT_TRUE(stub.GetJob(ctx.get(), r, &j).ok());
-  return j;
-}
 
 // The job's events, checked dense from 1; how many runs it started and how many ended well.
 void CheckEvents(const std::vector<v1::JobEvent>& ev, int* runs, int* succeeded) {
@@ -134,7 +59,7 @@ TEST_F(PostgresServersTest, ThreeServersOneDatabaseSurviveAKill) {
   endless.options = {{"outer_iterations", "1000"}, {"stop_when_stalled", "false"}, {"threads", "1"}};
   v1::Job k;
   ASSERT_TRUE(testing::SubmitMesh(*stub1, testing::CubeGrid(5, TwoLabels), endless, &k).ok());
-  ASSERT_TRUE(testing::WaitFor([&] { return !Get(*stub1, k.job_id()).current_step().empty(); },
+  ASSERT_TRUE(testing::WaitFor([&] { return !GetJob(*stub1, k.job_id()).current_step().empty(); },
                                "server 1 to run the job", testing::kWaitLimit, 20ms));
   ASSERT_TRUE(s2.Start(Args())) << "server 2 did not start";
   ASSERT_TRUE(s3.Start(Args())) << "server 3 did not start";
@@ -150,7 +75,7 @@ TEST_F(PostgresServersTest, ThreeServersOneDatabaseSurviveAKill) {
   v1::Job taken;
   EXPECT_TRUE(testing::WaitFor(
       [&] {
-        taken = Get(*stub3, k.job_id());
+        taken = GetJob(*stub3, k.job_id());
         return taken.attempts() == 2 && taken.state() == v1::RUNNING && !taken.current_step().empty();
       },
       "another server to take the killed server's job over", testing::kWaitLimit, 20ms))

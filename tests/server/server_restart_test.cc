@@ -25,87 +25,12 @@ namespace {
 using namespace std::chrono_literals;
 using testing::Ctx;
 
-int TwoLabels(int i, int, int) { return i < 2 ? 1 : 2; }
+using testing::GetJob;
+using testing::TwoLabels;
 
-class Subprocess {
- public:
-  // Starts the server; waits (bounded) for its "listening on ADDR" line.
-  bool Start(const std::vector<std::string>& args) {
-    int out[2];
-    if (pipe(out) != 0) return false;
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out[1], 1);
-      close(out[0]);
-      close(out[1]);
-      std::vector<char*> argv;
-      static std::string bin = TETFLOW_SERVER_BINARY;
-      argv.push_back(bin.data());
-      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(bin.c_str(), argv.data());
-      _exit(127);
-    }
-    close(out[1]);
-    out_ = out[0];  // kept open until Wait(): the server's later stdout lines must not hit EPIPE
-    const auto until = std::chrono::steady_clock::now() + testing::kWaitLimit;
-    std::string text;
-    for (;;) {
-      const size_t nl = text.find('\n');
-      if (nl != std::string::npos) {
-        const std::string l = text.substr(0, nl);
-        text.erase(0, nl + 1);
-        if (absl::StartsWith(l, "listening on ")) {
-          address_ = l.substr(13);
-          while (!address_.empty() && address_.back() == '\r') address_.pop_back();
-          return true;
-        }
-        continue;
-      }
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-          until - std::chrono::steady_clock::now());
-      pollfd p{out_, POLLIN, 0};
-      if (left.count() <= 0 || poll(&p, 1, int(left.count())) <= 0) {
-        ADD_FAILURE() << "tetflow-server printed no 'listening on' line within "
-                      << testing::kWaitLimit.count() << " s";
-        return false;
-      }
-      char buf[256];
-      const ssize_t n = read(out_, buf, sizeof buf);
-      if (n <= 0) return false;  // exited before serving
-      text.append(buf, size_t(n));
-    }
-  }
-  // Returns the exit status (or -signal). A process that does not exit within the wait limit is
-  // a failure (with a message), then killed.
-  int Wait() {
-    int st = 0;
-    const ::testing::AssertionResult exited = testing::WaitFor([&] { return waitpid(pid_, &st, WNOHANG) == pid_; },
-                                         "tetflow-server (pid " + std::to_string(pid_) + ") to exit",
-                                         testing::kWaitLimit, 10ms);
-    EXPECT_TRUE(exited);
-    if (!exited) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, &st, 0);
-    }
-    pid_ = -1;
-    if (out_ >= 0) close(out_);
-    out_ = -1;
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
-  }
-  int Signal(int sig) {
-    kill(pid_, sig);
-    return Wait();
-  }
-  ~Subprocess() {
-    if (pid_ > 0) Signal(SIGKILL);
-  }
-  const std::string& address() const { return address_; }
-
- private:
-  pid_t pid_ = -1;
-  int out_ = -1;
-  std::string address_;
+// tetflow-server of this build, as a child process.
+struct Subprocess : testing::ServerProcess {
+  Subprocess() : ServerProcess(TETFLOW_SERVER_BINARY) {}
 };
 
 std::vector<std::string> Args(const std::string& dir, std::vector<std::string> more = {}) {
@@ -114,18 +39,8 @@ std::vector<std::string> Args(const std::string& dir, std::vector<std::string> m
   return a;
 }
 
-v1::Job Get(v1::Tetflow::Stub& stub, const std::string& id, grpc::Status* status = nullptr) {
-  auto ctx = Ctx();
-  v1::GetJobRequest r;
-  r.set_job_id(id);
-  v1::Job j;
-  grpc::Status s = stub.GetJob(ctx.get(), r, &j);
-  if (status) *status = s;
-  return j;
-}
-
 void WaitStep(v1::Tetflow::Stub& stub, const std::string& id) {
-  ASSERT_TRUE(testing::WaitFor([&] { return !Get(stub, id).current_step().empty(); },
+  ASSERT_TRUE(testing::WaitFor([&] { return !GetJob(stub, id).current_step().empty(); },
                                "job " + id + " to report a step", testing::kWaitLimit, 20ms));
 }
 
@@ -153,7 +68,7 @@ TEST(ServerRestart, KillMinus9KeepsFinishedAndRequeuesRunningJobs) {
     ASSERT_TRUE(testing::SubmitMesh(*stub, testing::CubeGrid(5, TwoLabels), slow, &b).ok());
     long_id = b.job_id();
     WaitStep(*stub, long_id);
-    ASSERT_EQ(Get(*stub, long_id).state(), v1::RUNNING);
+    ASSERT_EQ(GetJob(*stub, long_id).state(), v1::RUNNING);
     EXPECT_EQ(p.Signal(SIGKILL), -SIGKILL);
   }
   Subprocess p;
@@ -174,7 +89,7 @@ TEST(ServerRestart, KillMinus9KeepsFinishedAndRequeuesRunningJobs) {
   EXPECT_TRUE(testing::SameMesh(again, done_mesh, &why)) << why;
   // The interrupted one was re-queued and runs again (second attempt).
   WaitStep(*stub, long_id);
-  v1::Job l = Get(*stub, long_id);
+  v1::Job l = GetJob(*stub, long_id);
   EXPECT_EQ(l.state(), v1::RUNNING);
   EXPECT_EQ(l.attempts(), 2);
   std::vector<v1::JobEvent> ev;
@@ -193,7 +108,7 @@ TEST(ServerRestart, KillMinus9KeepsFinishedAndRequeuesRunningJobs) {
   Subprocess q;
   ASSERT_TRUE(q.Start(Args(dir, {"--on_interrupted=fail"})));
   auto stub2 = testing::Connect(q.address());
-  v1::Job after = Get(*stub2, long_id);
+  v1::Job after = GetJob(*stub2, long_id);
   // Re-queued by the graceful stop (not "interrupted"), so it runs again: attempt 3.
   EXPECT_NE(after.state(), v1::FAILED) << after.error().message();
   auto cctx = Ctx();

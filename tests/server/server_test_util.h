@@ -1,6 +1,10 @@
-// Helpers for the server tests: meshes to and from the wire, and thin calls over the stub.
+// Helpers for the server tests: meshes to and from the wire, thin calls over the stub, store
+// records, and tetflow-server as a child process.
 #pragma once
 
+#include <sys/types.h>
+
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -8,6 +12,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "core/mesh/segmented_mesh.h"
+#include "server/job_store.h"
 #include "tetflow/v1/tetflow.grpc.pb.h"
 
 namespace tetflow::testing {
@@ -41,5 +46,38 @@ v1::Job WaitTerminal(v1::Tetflow::Stub& stub, const std::string& job_id, double 
 
 // Exact equality of points, tets and labels.
 bool SameMesh(const SegmentedMesh& a, const SegmentedMesh& b, std::string* why);
+// GetJob over the stub (the job as it is; `status` gets the call's status when given).
+v1::Job GetJob(v1::Tetflow::Stub& stub, const std::string& job_id, grpc::Status* status = nullptr);
+// Two labels in slabs of a CubeGrid: x < 2 and the rest.
+int TwoLabels(int i, int j, int k);
+
+// A store record as the stores' tests write it: QUEUED, owned by `owner`, one option.
+server::StoredJob MakeJob(const std::string& id, const std::string& owner = "", const std::string& req = "");
+// A record as the job manager's tests submit it: the id and request id alone.
+server::StoredJob NewJob(const std::string& id, const std::string& req = "");
+// A step event of `id` with sequence `seq`.
+v1::JobEvent StepEvent(const std::string& id, int64_t seq, const std::string& step);
+
+// tetflow-server (the binary at `binary`) as a child process, its stdout read for the address.
+class ServerProcess {
+ public:
+  explicit ServerProcess(std::string binary) : binary_(std::move(binary)) {}
+  ~ServerProcess();  // SIGKILL when still running
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+  // Starts the server; waits (bounded by kWaitLimit) for its "listening on ADDR" line.
+  bool Start(const std::vector<std::string>& args);
+  // The exit status (or -signal). A process that does not exit within the wait limit is a
+  // failure (with a message), then killed.
+  int Wait();
+  int Signal(int sig);
+  const std::string& address() const { return address_; }
+
+ private:
+  const std::string binary_;
+  pid_t pid_ = -1;
+  int out_ = -1;  // kept open until Wait(): the server's later stdout lines must not hit EPIPE
+  std::string address_;
+};
 
 }  // namespace tetflow::testing
