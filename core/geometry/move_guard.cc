@@ -1,4 +1,5 @@
 #include "core/geometry/move_guard.h"
+#include "core/geometry/input_coverage.h"
 #include "core/quality/dihedral_floor.h"
 
 #include <algorithm>
@@ -214,8 +215,9 @@ Eigen::Matrix3d VolumeNeutralProjector(const GeomContext& ctx, int32_t v) {
 
 // Sliding a surface vertex along a curved patch keeps the vertex on it but can make the
 // triangles around it cut chords through the original surface (poly52's rounded cube edges):
-// the edge midpoints and centroids of its interface triangles must stay within 1.5 x the
-// allowed vertex distance of the original patch too. Each edge midpoint is checked once (an
+// the edge midpoints and centroids of its interface triangles, and the points halfway between
+// each centroid and v (where a triangle whose corner v slid over a fold is farthest from it, not
+// at the midpoints), must stay within 1.5 x the allowed vertex distance of the original patch too. Each edge midpoint is checked once (an
 // edge is shared by two triangles of the fan), each walk starts where the previous one ended and
 // stops as soon as it is within the limit.
 // Curve vertices: each interface triangle at v is judged against the input patch of one of its
@@ -239,17 +241,18 @@ static bool CurveTrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p, 
       c += pts[u];
       if (far(0.5 * (p + pts[u]))) return false;
     }
-    if (far(c / 3.0)) return false;
+    if (far(c / 3.0) || far(0.5 * (c / 3.0 + p))) return false;
   }
   return true;
 }
 
 bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p) {
-  if (ctx.iface.vertex_class[v] == VertexClass::kCurve)
-    return CurveTrianglesStayClose(ctx, v, p, std::pow(1.5 * ctx.max_distance, 2));
+  const double limit2 = std::pow(1.5 * ctx.max_distance, 2);
+  // Both ways: the input must stay near the new triangles (input_coverage.h) as well.
+  if (!InputStaysCovered(ctx, v, p, limit2)) return false;
+  if (ctx.iface.vertex_class[v] == VertexClass::kCurve) return CurveTrianglesStayClose(ctx, v, p, limit2);
   if (ctx.iface.vertex_class[v] != VertexClass::kSurface) return true;
   const auto& pts = ctx.mesh->points;
-  const double limit2 = std::pow(1.5 * ctx.max_distance, 2);
   const int32_t patch = ctx.orig_patch[v];
   int32_t hint = ctx.hint[v];
   // The walk stops at the first original triangle within the limit (most points are close).
@@ -269,7 +272,7 @@ bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p) {
       if (ndone < kDone) done[ndone++] = u;
       if (far(0.5 * (p + pts[u]))) return false;
     }
-    if (far(c / 3.0)) return false;
+    if (far(c / 3.0) || far(0.5 * (c / 3.0 + p))) return false;
   }
   return true;
 }
@@ -427,7 +430,11 @@ double TryMove(GeomContext& ctx, int32_t v, const Vec3& d, Constraint c, Accepta
     if (bad > max_bad) continue;
     if (a == Acceptance::kImprove ? q > required : q >= required) {
       // The triangle test is the dearest: done last, for a position that passed the rest.
-      if (c == Constraint::kProjectKeepVolume && !ctx.surface_only && !TrianglesStayClose(ctx, v, p)) continue;
+      if (c == Constraint::kProjectKeepVolume && !TrianglesStayClose(ctx, v, p)) continue;
+      // A bounded move keeps v within max_distance of the input, but where the input bends the
+      // input's vertex there can end up farther than that from the new triangles (a kink of a
+      // curve straightened along its bisector): the converse is asked too.
+      if (c == Constraint::kBound && !InputStaysCovered(ctx, v, p, std::pow(1.5 * ctx.max_distance, 2))) continue;
       ctx.mesh->points[v] = p;
       return (p - x).norm();
     }

@@ -110,8 +110,10 @@ Eigen::Matrix3d VolumeNeutralProjector(const GeomContext& ctx, int32_t v);
 // Whether the interface triangles around surface vertex v, with v at p, stay close to v's
 // original patch: their edge midpoints and centroids within 1.5 max_distance of it (sliding
 // along a curved patch must not cut chords through it). Curve vertex v: each of its interface
-// triangles against the original patch of one of the triangle's surface vertices. True for
-// interior and fixed vertices.
+// triangles against the original patch of one of the triangle's surface vertices. And the
+// converse, InputStaysCovered (input_coverage.h), with the same limit: the input around v within
+// 1.5 max_distance of the new triangles. Applied to tet meshes and surface-only ones alike. True
+// for interior and fixed vertices.
 bool TrianglesStayClose(GeomContext& ctx, int32_t v, const Vec3& p);
 
 // Remark 1: tries x_v + s * d for s = 1, 0.618, 0.618^2, ... (at most `max_shrinks` times),
