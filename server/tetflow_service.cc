@@ -304,21 +304,37 @@ grpc::Status TetflowService::FetchResultImpl(grpc::ServerContext* ctx,
     h->set_format(FormatName(format));
     h->set_total_bytes(int64_t(bytes.size()));
   }
-  if (!writer->Write(first)) return grpc::Status(grpc::CANCELLED, "client went away");
+  // A client that takes no message for the idle limit is cancelled, so that it does not hold
+  // the result's bytes and a server thread until its own deadline (maybe none).
+  IdleGuard idle(&idle_, ctx, limits_.submit_idle);
+  auto write = [&](const v1::FetchResultResponse& r) {
+    if (!writer->Write(r)) return false;
+    idle.Touch();
+    return true;
+  };
+  auto gone = [&] {
+    if (idle.Release())
+      return grpc::Status(grpc::DEADLINE_EXCEEDED,
+                          absl::StrCat("fetch stream: the client took no message for ",
+                                       absl::FormatDuration(limits_.submit_idle),
+                                       " (the server's stream idle limit); the fetch was cancelled"));
+    return grpc::Status(grpc::CANCELLED, "client went away");
+  };
+  if (!write(first)) return gone();
   if (file) {
     for (size_t off = 0; off < bytes.size(); off += chunk) {
       v1::FetchResultResponse r;
       r.mutable_chunk()->set_file_data(bytes.data() + off, std::min(chunk, bytes.size() - off));
-      if (!writer->Write(r)) return grpc::Status(grpc::CANCELLED, "client went away");
+      if (!write(r)) return gone();
     }
     return grpc::Status::OK;
   }
   v1::FetchResultResponse r;
   const bool ok = ForEachArrayChunk(*mesh, chunk, [&](const v1::MeshChunk& c) {
     *r.mutable_chunk() = c;
-    return writer->Write(r);
+    return write(r);
   });
-  return ok ? grpc::Status::OK : grpc::Status(grpc::CANCELLED, "client went away");
+  return ok ? grpc::Status::OK : gone();
 }
 
 grpc::Status TetflowService::DeleteJob(grpc::ServerContext* ctx, const v1::DeleteJobRequest* req,

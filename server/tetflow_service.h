@@ -16,7 +16,8 @@ namespace tetflow::server {
 struct ServiceLimits {
   int64_t max_input_bytes = int64_t(4) << 30;
   int64_t max_decoded_bytes = int64_t(4) << 30;
-  // A submit whose next message does not arrive within this is cancelled (zero: no limit).
+  // A submit whose next message does not arrive within this, and a fetch whose client takes no
+  // message for this long, are cancelled (zero: no limit).
   absl::Duration submit_idle = absl::Seconds(60);
   // A submit may carry at most this many messages plus one per 256 bytes received (a stream of
   // empty chunks is refused instead of read forever).
@@ -65,7 +66,7 @@ class TetflowService final : public v1::Tetflow::Service {
   const TokenAuth* const auth_;
   const ServiceLimits limits_;
   std::atomic<bool> closing_{false};
-  IdleWatchdog idle_;  // cancels submits that stop sending
+  IdleWatchdog idle_;  // cancels submits that stop sending and fetches that stop reading
 };
 
 // absl::Status -> grpc::Status, same code and message.
