@@ -60,7 +60,9 @@ ABSL_FLAG(int, max_concurrent_streams, 64, "concurrent calls per client connecti
 ABSL_FLAG(int, keepalive, 60, "seconds between the server's keepalive pings on a connection (0 = off)");
 ABSL_FLAG(int, max_connection_idle, 1800, "seconds a connection without calls is kept (0 = forever)");
 ABSL_FLAG(int, max_connection_age, 0, "seconds after which a connection is recycled (0 = never)");
-ABSL_FLAG(int, submit_idle, 60, "seconds a submit may wait between two messages before it is cancelled");
+ABSL_FLAG(int, submit_idle, 60,
+          "seconds a submit may wait between two messages, and a fetch for its client to take one, "
+          "before it is cancelled");
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
