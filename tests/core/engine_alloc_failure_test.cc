@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstdlib>
 #include <functional>
 #include <new>
 #include <string>
@@ -59,8 +60,17 @@ SegmentedMesh Phantom() {
   return m;
 }
 
-// Failure points tried per Improve() mode (a run takes ~10 ms).
-constexpr int64_t kImprovePoints = 200;
+// Failure points tried per Improve() mode (a run takes ~10 ms, several times that under ASan);
+// TETFLOW_ENGINE_ALLOC_POINTS=N tries N (a large N: every point, ~1-2 minutes).
+int64_t ImprovePoints() {
+  const char* e = std::getenv("TETFLOW_ENGINE_ALLOC_POINTS");
+  if (e != nullptr && std::atoll(e) > 0) return std::atoll(e);
+#if defined(__SANITIZE_ADDRESS__)
+  return 50;
+#else
+  return 200;
+#endif
+}
 
 struct Sweep {
   int64_t total = 0;   // allocations of a run that does not fail
@@ -163,7 +173,7 @@ TEST(EngineAllocFailure, ImproveFailsCleanlyWhereverAnAllocationFails) {
           SegmentedMesh m = input;
           Improve(m, o).status().IgnoreError();
         },
-        kImprovePoints);
+        ImprovePoints());
     EXPECT_GT(s.total, 1000);
     EXPECT_GT(s.thrown, s.tried / 2) << "most failure points end the run in std::bad_alloc";
     // The process is sound afterwards: the same input gives the same result.
