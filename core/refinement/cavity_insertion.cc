@@ -147,7 +147,10 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
     Boundary(m, cav, &faces, skip_ptr);
     int worst = 0;
     const double q = WorstCone(m, faces, nv, &worst);
-    if (q > best_q && ConeIsSound(m, cav, faces, split_ptr, skip_split)) {
+    // On an interface the vertex stays where it starts: q is the candidate's, and one not
+    // above ctx.bound is not wanted.
+    if (q > best_q && (!on_interface || q > ctx.bound) &&
+        ConeIsSound(m, cav, faces, split_ptr, skip_split)) {
       best_q = q;
       best_cav = cav;
     }
@@ -183,7 +186,7 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
                                        m.measure(), &pos);
   }
   m.RemoveLastVertex();
-  if (q == kRefused) return false;
+  if (q == kRefused || q <= ctx.bound) return false;
   c->old_tets = best_cav;
   c->SetInsertion(VertexOp::kCavityInsertion, q, nv, pos,
                   on_interface ? VertexClass::kSurface : VertexClass::kInterior, parent);

@@ -75,29 +75,6 @@ bool EvalContraction(const VertexOpContext& ctx, const MutableMesh& m, int32_t s
   if (!topology::VertexStar(m, seed, v, topology::kMaxCavity / 2, &star)) return false;
   const std::vector<Vec3>& p = m.points();
 
-  // The region before: outer faces (renamed v -> target) and every face's two labels.
-  thread_local std::vector<Side> before, outer, after_sides;
-  before.clear();
-  outer.clear();
-  bool has_edge = false;
-  for (int32_t t : star) {
-    const Tet& tv = m.tet(t);
-    has_edge = has_edge || LocalIndex(tv, target) >= 0;
-    for (int f = 0; f < 4; ++f) {
-      const int32_t n = m.neighbor(t, f);
-      const int32_t other = n == kNoTet ? kExterior : m.label(n);
-      before.push_back({FaceOf(tv, f, -1, -1), m.label(t), other});
-      if (n != kNoTet && std::find(star.begin(), star.end(), n) != star.end()) continue;
-      const FaceKey k = FaceOf(tv, f, v, target);
-      if (!Degenerate(k)) outer.push_back({k, m.label(t), other});
-    }
-  }
-  if (!has_edge) return false;
-  // No two outer faces may meet once renamed (the region would pinch).
-  std::sort(outer.begin(), outer.end());
-  for (size_t i = 1; i < outer.size(); ++i)
-    if (outer[i].key == outer[i - 1].key) return false;
-
   // The new tets: every tet of the star without the edge, v renamed to target.
   c->old_tets = star;
   c->new_tets.clear();
@@ -113,19 +90,45 @@ bool EvalContraction(const VertexOpContext& ctx, const MutableMesh& m, int32_t s
       }
     dvol.push_back({label, dv});
   };
+  // (First, as the likeliest to refuse: a candidate not above ctx.bound is not wanted.)
+  bool has_edge = false;
   for (int32_t t : star) {
     Tet tv = m.tet(t);
     add_volume(m.label(t), -SignedVolume(p, tv));
-    if (LocalIndex(tv, target) >= 0) continue;
+    if (LocalIndex(tv, target) >= 0) {
+      has_edge = true;
+      continue;
+    }
     tv[LocalIndex(tv, v)] = target;
     q = std::min(q, topology::NewTetQuality(p, tv, m.measure()));
-    if (q == kRefused) return false;
+    if (q == kRefused || q <= ctx.bound) return false;
     c->new_tets.push_back(tv);
     c->new_labels.push_back(m.label(t));
     add_volume(m.label(t), SignedVolume(p, tv));
   }
-  if (c->new_tets.empty() || static_cast<int>(c->new_tets.size()) > topology::kMaxCavity)
+  if (!has_edge || c->new_tets.empty() || static_cast<int>(c->new_tets.size()) > topology::kMaxCavity)
     return false;
+
+  // The region before: outer faces (renamed v -> target) and every face's two labels.
+  thread_local std::vector<Side> before, outer, after_sides;
+  before.clear();
+  outer.clear();
+  for (int32_t t : star) {
+    const Tet& tv = m.tet(t);
+    for (int f = 0; f < 4; ++f) {
+      const int32_t n = m.neighbor(t, f);
+      const int32_t other = n == kNoTet ? kExterior : m.label(n);
+      before.push_back({FaceOf(tv, f, -1, -1), m.label(t), other});
+      if (n != kNoTet && std::find(star.begin(), star.end(), n) != star.end()) continue;
+      const FaceKey k = FaceOf(tv, f, v, target);
+      if (!Degenerate(k)) outer.push_back({k, m.label(t), other});
+    }
+  }
+  // No two outer faces may meet once renamed (the region would pinch).
+  std::sort(outer.begin(), outer.end());
+  for (size_t i = 1; i < outer.size(); ++i)
+    if (outer[i].key == outer[i - 1].key) return false;
+
 
   // The new tets' faces: each shared by two new tets, or else exactly one renamed outer face.
   thread_local std::vector<std::pair<FaceKey, int>> faces;  // (key, new tet index)

@@ -11,24 +11,25 @@ namespace {
 using topology::NewTetQuality;
 
 // Worst measure of the new tets with the trial vertex where it is; kRefused when one is not
-// certainly positive.
-double WorstNew(const MutableMesh& m, const std::vector<Tet>& tets) {
+// certainly positive. Stops at the first tet not above `floor` (the result is then <= floor).
+double WorstNew(const MutableMesh& m, const std::vector<Tet>& tets, double floor) {
   double q = 2e300;
   for (const Tet& t : tets) {
     q = std::min(q, NewTetQuality(m.points(), t, m.measure()));
-    if (q == kRefused) break;
+    if (q <= floor) break;
   }
   return q;
 }
 
-// Moves the trial vertex (the last point) to the best of `points`, by the worst new tet.
+// Moves the trial vertex (the last point) to the best of `points`, by the worst new tet; a point
+// is only wanted when it beats `bound` (kRefused when none does).
 double BestOf(MutableMesh& m, const std::vector<Tet>& tets, const Vec3* points, int n,
-              Vec3* best) {
+              double bound, Vec3* best) {
   double q_best = kRefused;
   for (int i = 0; i < n; ++i) {
     m.PlaceTrialVertex(points[i]);
-    const double q = WorstNew(m, tets);
-    if (q > q_best) q_best = q, *best = points[i];
+    const double q = WorstNew(m, tets, std::max(q_best, bound));
+    if (q > q_best && q > bound) q_best = q, *best = points[i];
   }
   return q_best;
 }
@@ -110,10 +111,10 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
   } else {
     const Vec3 trial[5] = {pa + 0.5 * (pb - pa), pa + 0.4 * (pb - pa), pa + 0.6 * (pb - pa),
                            pa + 0.3 * (pb - pa), pa + 0.7 * (pb - pa)};
-    q = BestOf(m, c->new_tets, trial, 5, &pos);
+    q = BestOf(m, c->new_tets, trial, 5, ctx.bound, &pos);
   }
   m.RemoveLastVertex();
-  if (q == kRefused) return false;
+  if (q == kRefused || q <= ctx.bound) return false;
   c->SetInsertion(VertexOp::kEdgeSplit, q, nv, pos, nc, parent, a, b);
   return true;
 }
@@ -161,10 +162,10 @@ bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int fa
     const Vec3 g = (p0 + p1 + p2) / 3.0;
     const Vec3 trial[4] = {g, 0.5 * p0 + 0.25 * (p1 + p2), 0.5 * p1 + 0.25 * (p0 + p2),
                            0.5 * p2 + 0.25 * (p0 + p1)};
-    q = BestOf(m, c->new_tets, trial, 4, &pos);
+    q = BestOf(m, c->new_tets, trial, 4, ctx.bound, &pos);
   }
   m.RemoveLastVertex();
-  if (q == kRefused) return false;
+  if (q == kRefused || q <= ctx.bound) return false;
   c->SetInsertion(VertexOp::kFaceSplit, q, nv, pos,
                   interior ? VertexClass::kInterior : VertexClass::kSurface, parent);
   return true;

@@ -1,6 +1,7 @@
 #include "core/refinement/refinement.h"
 
 #include <algorithm>
+#include <chrono>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -123,6 +124,16 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
   topology::EdgeRing ring;
   absl::Status status;
   int64_t attempts = 0;
+  // Time spent per kind of evaluation (reported as ms_* counters, for the benchmarks).
+  enum Kind { kFlips, kSplit, kContract, kFace, kCavity, kCommit, kKinds };
+  int64_t ns[kKinds] = {};
+  using Clock = std::chrono::steady_clock;
+  auto clock_at = Clock::now();
+  auto lap = [&](Kind k) {
+    const auto now = Clock::now();
+    ns[k] += std::chrono::duration_cast<std::chrono::nanoseconds>(now - clock_at).count();
+    clock_at = now;
+  };
   for (int pass = 1; pass <= options.passes && status.ok(); ++pass) {
     counters["passes"] = pass;
     order.clear();
@@ -150,14 +161,20 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
       // Vertices are a budget: spent only on tets that miss the targets.
       vctx.allow_insertion = options.insertion && in_use < options.max_vertices &&
                              q0 < options.insertion_threshold;
+      clock_at = Clock::now();
       topology::BestOperation(fctx, t, &flip);
+      lap(kFlips);
       double best = flip.op != topology::Op::kNone ? flip.min_q : kRefused;
       bool vertex_op = false;
+      // Only a candidate above both the best so far and q0 + kMargin can be applied: the
+      // evaluators are told so (vctx.bound) and may stop early.
+      vctx.bound = std::max(best, q0 + kMargin);
       auto consider = [&](bool ok) {
         if (ok && vc.min_q > best) {
           best = vc.min_q;
           std::swap(best_vc, vc);
           vertex_op = true;
+          vctx.bound = std::max(best, q0 + kMargin);
         }
       };
       const Tet tv = m.tet(t);
@@ -171,16 +188,20 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
         const auto& e = kTetEdges[k];
         if (len[k] >= mean && topology::WalkEdgeRing(m, t, e[0], e[1], &ring))
           consider(refinement::EvalEdgeSplit(vctx, m, ring, &vc));
+        lap(kSplit);
         if (len[k] <= mean) {
           consider(refinement::EvalContraction(vctx, m, t, tv[e[0]], tv[e[1]], &vc));
           consider(refinement::EvalContraction(vctx, m, t, tv[e[1]], tv[e[0]], &vc));
         }
+        lap(kContract);
       }
       for (int f = 0; f < 4; ++f) consider(refinement::EvalFaceSplit(vctx, m, t, f, &vc));
+      lap(kFace);
       if (options.cavity_insertion) {
         consider(refinement::EvalCavityInsertion(vctx, m, t, -1, &vc));
         for (int f = 0; f < 4; ++f) consider(refinement::EvalCavityInsertion(vctx, m, t, f, &vc));
       }
+      lap(kCavity);
       if (!(best > q0 + kMargin)) {
         tried_at[t] = ops;
         continue;
@@ -248,6 +269,8 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     if (done == 0) break;
   }
   counters["attempts"] = attempts;
+  static const char* kKindName[kKinds] = {"ms_flips", "ms_split", "ms_contract", "ms_face", "ms_cavity", "ms_commit"};
+  for (int k = 0; k < kKinds - 1; ++k) counters[kKindName[k]] = ns[k] / 1000000;
   // Vertices made and then removed stay in `iface` / `records` until renumbered.
   m.Compact(mesh, neighbors_out);
   RenumberVertices(mesh, iface, records);

@@ -68,6 +68,9 @@ struct VertexOpContext {
   bool allow_insertion = true;
   bool allow_contraction = true;
   bool interface_operations = true;         // on interfaces and the exterior boundary too
+  // Only a candidate whose worst new measure is above this is wanted (the best found so far):
+  // an evaluator may return false as soon as it knows the candidate cannot beat it.
+  double bound = kRefused;
 };
 
 // Splits edge (a, b) (the ring `ring`) at one of its points: an interior edge at the max-min
