@@ -21,6 +21,7 @@
 #include "core/quality/cancellable_stats.h"
 #include "core/quality/tet_quality.h"
 #include "core/refinement/refinement.h"
+#include "core/topology/flip_measure.h"
 #include "core/topology/topology.h"
 
 namespace tetflow {
@@ -37,6 +38,27 @@ std::map<int32_t, double> LabelVolumes(const SegmentedMesh& m) {
   // Fixed-order serial sum: deterministic.
   for (size_t t = 0; t < m.tets.size(); ++t) v[m.labels[t]] += TetVolume(m, t);
   return v;
+}
+
+// Aggressive mode's progress: how many tets miss the targets (topology::TargetsMeasure < 1)
+// and the lowest measure.
+struct TargetsFigure {
+  int64_t missing = 0;
+  double worst = 1e300;
+};
+TargetsFigure MeasureTargets(const SegmentedMesh& m) {
+  const int64_t n = int64_t(m.tets.size());
+  int64_t missing = 0;
+  double worst = 1e300;
+#pragma omp parallel for schedule(static) reduction(+ : missing) reduction(min : worst)
+  for (int64_t t = 0; t < n; ++t) {
+    const Tet& v = m.tets[t];
+    const double x = topology::TargetsMeasure(m.points[v[0]], m.points[v[1]], m.points[v[2]],
+                                              m.points[v[3]], TetQ(m, size_t(t)));
+    missing += x < 1.0;
+    worst = std::min(worst, x);
+  }
+  return {missing, worst};
 }
 
 void TriangleFigures(const SegmentedMesh& m, const std::vector<Tri>& tris, StepReport* r) {
@@ -365,6 +387,10 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   aggressive_io.measure = "targets";  // what the refinement ranks by
   aggressive_io.target_quality = options.aggressive_threshold;
   aggressive_io.iterations = 8;
+  // A round that raises neither the worst tet's targets measure (by 1e-3) nor lowers the count
+  // of tets missing the targets (by 2 %) ends the rounds: the next would find the same.
+  TargetsFigure progress;
+  if (aggressive) progress = MeasureTargets(mesh);
   for (int r = 1; aggressive && ok && r <= options.aggressive_rounds && !ctx.cancelled(); ++r) {
     const int it = ++result.iterations;
     const auto t0 = Clock::now();
@@ -432,6 +458,11 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
         vo.max_displacement = MaxDisplacement(before, mesh.points);
         return vo;
       });
+    const TargetsFigure now = MeasureTargets(mesh);
+    const bool gained = now.worst > progress.worst + 1e-3 ||
+                        double(now.missing) < 0.98 * double(progress.missing);
+    progress = now;
+    if (!gained) break;
   }
   // Polish: the worst tets left after the topology step, judged by what users judge (the smallest
   // and largest dihedral angles as well as Q): the max-min step with the q+dihedral measure, only

@@ -183,7 +183,7 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
   double q = best_q;
   if (!on_interface) {
     q = topology::MaxMinVertexPosition(m.points(), nv, c->new_tets.data(), int(c->new_tets.size()),
-                                       m.measure(), &pos);
+                                       m.measure(), &pos, 60, ctx.bound);
   }
   m.RemoveLastVertex();
   if (q == kRefused || q <= ctx.bound) return false;

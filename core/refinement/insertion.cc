@@ -35,9 +35,12 @@ double BestOf(MutableMesh& m, const std::vector<Tet>& tets, const Vec3* points, 
 }
 
 // The interior trial vertex to its max-min position over its tets (all of `tets` contain it).
-double PlaceInterior(MutableMesh& m, int32_t v, const std::vector<Tet>& tets, Vec3* pos) {
+// The search gives up early when it cannot reach `want` (the bound the candidate must beat).
+double PlaceInterior(MutableMesh& m, int32_t v, const std::vector<Tet>& tets, double want,
+                     Vec3* pos) {
   const double q = topology::MaxMinVertexPosition(m.points(), v, tets.data(),
-                                                  static_cast<int>(tets.size()), m.measure(), pos);
+                                                  static_cast<int>(tets.size()), m.measure(), pos,
+                                                  60, want);
   return q;
 }
 
@@ -107,7 +110,7 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
   Vec3 pos;
   double q;
   if (nc == VertexClass::kInterior) {
-    q = PlaceInterior(m, nv, c->new_tets, &pos);
+    q = PlaceInterior(m, nv, c->new_tets, ctx.bound, &pos);
   } else {
     const Vec3 trial[5] = {pa + 0.5 * (pb - pa), pa + 0.4 * (pb - pa), pa + 0.6 * (pb - pa),
                            pa + 0.3 * (pb - pa), pa + 0.7 * (pb - pa)};
@@ -157,7 +160,7 @@ bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int fa
   Vec3 pos;
   double q;
   if (interior) {
-    q = PlaceInterior(m, nv, c->new_tets, &pos);
+    q = PlaceInterior(m, nv, c->new_tets, ctx.bound, &pos);
   } else {
     const Vec3 g = (p0 + p1 + p2) / 3.0;
     const Vec3 trial[4] = {g, 0.5 * p0 + 0.25 * (p1 + p2), 0.5 * p1 + 0.25 * (p0 + p2),
