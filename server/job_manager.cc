@@ -316,6 +316,10 @@ absl::StatusOr<StoredJob> JobManager::Submit(StoredJob job, bool* created, int64
   job.job.set_last_sequence(0);
   SetNow(job.job.mutable_create_time());
   auto stored = store_->CreateJob(job, created);
+  // The stored row (QUEUED) is counted by the next submit's checks from here: the locks need
+  // not be held through the submit event's commit.
+  tenant.reset();
+  queue_lock.reset();
   if (!stored.ok()) return stored;
   if (!*created) return SameSubmit(*stored, job);
   StoredJob j = *std::move(stored);
@@ -456,7 +460,9 @@ void JobManager::OnStoreChange(const StoreChange& c) {
   Remote& r = remote_[c.job_id];
   r.sequence = std::max(r.sequence, c.sequence);
   r.noticed = now;
-  if (r.watchers > 0) event_cv_.notify_all();
+  // An event this server stored has woken the watchers already (AppendLocked).
+  const auto local = last_seq_.find(c.job_id);
+  if (r.watchers > 0 && (local == last_seq_.end() || local->second < c.sequence)) event_cv_.notify_all();
   // A job queued by any server: an idle worker claims it now rather than at its next poll.
   if (c.state == v1::QUEUED) work_cv_.notify_one();
   if (remote_.size() > 256 && now >= next_prune_) {
