@@ -1,8 +1,15 @@
 // The server's gRPC connection limits hold (ServerConfig: max_concurrent_streams, max_threads,
-// max_connection_idle, max_connection_age, ping policing), each set small here: calls beyond a
-// connection's stream cap wait while other connections are served; calls beyond the thread quota
-// are refused RESOURCE_EXHAUSTED instead of piling up; an idle connection, an old one and one
-// that pings too often are closed by the server. Every wait has a deadline; a few seconds in all.
+// max_connection_idle, max_connection_age, keepalive, ping policing, submit_idle for fetches),
+// each set small here: calls beyond a connection's stream cap wait while other connections are
+// served; calls beyond the thread quota are refused RESOURCE_EXHAUSTED instead of piling up; an
+// idle connection, an old one, one that pings too often and one that answers no ping are closed
+// by the server; an unread fetch is cancelled. Every wait has a deadline; ~17 s in all.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <memory>
 #include <string>
@@ -177,6 +184,72 @@ TEST_F(ConnectionLimits, AClientThatPingsTooOftenIsDisconnectedAQuietOneIsNot) {
   EXPECT_TRUE(LeavesReady(*flood, 5s)) << "a client pinging every 100 ms kept its connection";
   EXPECT_EQ(quiet->GetState(false), GRPC_CHANNEL_READY) << "a quiet connection was closed";
   EXPECT_EQ(Get(*quiet, 5000ms).error_code(), grpc::NOT_FOUND);
+}
+
+// A peer that opens an HTTP/2 connection (preface and SETTINGS) and then answers nothing, as a
+// frozen client would: the server's keepalive ping goes unanswered and the server closes the
+// connection after keepalive + keepalive_timeout. Returns the seconds until the server closed
+// it, or -1 when it was still open after `limit_s`; `pings`: the PING frames it sent.
+double SecondsUntilClosed(int port, double limit_s, int* pings) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_port = htons(uint16_t(port));
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) != 0) {
+    ::close(fd);
+    return -2;
+  }
+  static const char kPreface[] = "PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n";
+  static const unsigned char kSettings[9] = {0, 0, 0, 4, 0, 0, 0, 0, 0};  // empty SETTINGS
+  ::send(fd, kPreface, sizeof kPreface - 1, MSG_NOSIGNAL);
+  ::send(fd, kSettings, sizeof kSettings, MSG_NOSIGNAL);
+  const auto t0 = Clock::now();
+  double closed = -1;
+  char buf[4096];
+  std::string in;  // the server's frames: 9-byte header (length 24 bits, type, flags, stream)
+  size_t at = 0;
+  *pings = 0;
+  for (;;) {
+    const double left = limit_s - std::chrono::duration<double>(Clock::now() - t0).count();
+    if (left <= 0) break;
+    pollfd p{fd, POLLIN, 0};
+    if (::poll(&p, 1, int(left * 1000) + 1) <= 0) continue;
+    const ssize_t n = ::recv(fd, buf, sizeof buf, 0);  // read (the server's frames), never answer
+    if (n <= 0) {
+      closed = std::chrono::duration<double>(Clock::now() - t0).count();
+      break;
+    }
+    in.append(buf, size_t(n));
+    while (at + 9 <= in.size()) {
+      const auto b = [&](size_t i) { return size_t(static_cast<unsigned char>(in[at + i])); };
+      const size_t len = (b(0) << 16) | (b(1) << 8) | b(2);
+      if (at + 9 + len > in.size()) break;
+      if (b(3) == 6 && (b(4) & 1) == 0) ++*pings;  // PING, not an ACK
+      at += 9 + len;
+    }
+  }
+  ::close(fd);
+  return closed;
+}
+
+TEST_F(ConnectionLimits, AFrozenPeerIsDroppedWhenItsKeepalivePingGoesUnanswered) {
+  ServerConfig c;
+  c.keepalive_seconds = 1;
+  c.keepalive_timeout_seconds = 1;
+  StartServer(c);
+  int pings = 0;
+  const double s = SecondsUntilClosed(server_->port(), 6, &pings);
+  EXPECT_GT(s, 0.5) << "closed at once: not the keepalive";
+  EXPECT_LT(s, 5.0) << "a peer that answers no ping was kept (-1: still open after 6 s)";
+  EXPECT_GE(pings, 1) << "closed without a keepalive ping";
+  // With keepalive off the same peer is kept (the test's control).
+  server_->Shutdown(absl::ZeroDuration());
+  ServerConfig off;
+  off.keepalive_seconds = 0;
+  StartServer(off);
+  EXPECT_EQ(SecondsUntilClosed(server_->port(), 2.5, &pings), -1);
+  EXPECT_EQ(pings, 0);
 }
 
 TEST_F(ConnectionLimits, AFetchThatIsNotReadIsCancelledAfterTheIdleLimit) {
