@@ -123,6 +123,10 @@ class Untangler {
   std::vector<Role> role_;
   std::vector<std::vector<int32_t>> patch_ring_;       // surface vertices: patch neighbours
   std::vector<std::array<int32_t, 2>> curve_ends_;     // curve vertices: the two curve neighbours
+  std::vector<std::array<int32_t, 2>> curve_far_;      // and the two beyond them (-1: none)
+  // Vertices taken for pushed off their class (see Run): the only interface vertices put onto
+  // the fit of their class; pending while not yet put back (left out of others' fits).
+  std::vector<char> suspect_, pending_;
   std::vector<Vec3> input_;
   std::vector<char> moved_;
   // Current constraint.
@@ -135,20 +139,23 @@ class Untangler {
   Vec3 offset_ = Vec3::Zero();  // added to the projection (see SetUpConstraint)
   Vec3 Lift(const Vec3& p) const;  // onto the quadric, above p's projection on the plane
   double radius_ = 0;   // max distance from the input position
+  // How far (local edge lengths) the fit's own points are off it (surfaces: rms); a curve whose
+  // neighbours turn sharply has no fit worth trusting (infinity).
+  double fit_error_ = 0;
 };
 
 bool Untangler::SetUpConstraint(int32_t v, int stage) {
   offset_ = Vec3::Zero();
   if (!SetUpClassConstraint(v, stage)) return false;
   if (kind_ == Kind::kFree) return true;
-  // A vertex clearly off its class (farther than 0.15 local edge lengths from the fitted surface
-  // or the chord: farther than a vertex of a smooth patch lies from them; pushed) is put onto
-  // the fit. Any other slides where no label's volume changes (SetUpVolumeConstraint): a fit
-  // is only as good as the patch is smooth, and on a small label a slide along it would move
-  // a large part of its volume.
+  // A vertex taken for pushed (Run) and still clearly off its class (farther than 0.1 local
+  // edge lengths from the fitted surface or curve) is put onto the fit. Any other slides where no
+  // label's volume changes (SetUpVolumeConstraint): a fit is only as good as the patch is
+  // smooth, and on a small label a slide along it would move a large part of its volume.
   const Vec3 x = mesh_.points[v];
   const Vec3 q = Constrain(v, x);
-  if ((q - x).norm() <= kClearlyOff * radius_ / options_.max_interface_move) return SetUpVolumeConstraint(v);
+  if (!suspect_[v] || (q - x).norm() <= kClearlyOff * radius_ / options_.max_interface_move)
+    return SetUpVolumeConstraint(v);
   return true;
 }
 
@@ -193,6 +200,7 @@ bool Untangler::SetUpVolumeConstraint(int32_t v) {
 
 bool Untangler::SetUpClassConstraint(int32_t v, int stage) {
   kind_ = Kind::kFree;
+  fit_error_ = 0;
   const Role r = role_[v];
   if (r == Role::kInterior || (r == Role::kCorner && stage >= 3)) return true;
   double ell = 0;
@@ -203,13 +211,52 @@ bool Untangler::SetUpClassConstraint(int32_t v, int stage) {
   ell = n ? ell / n : 1;
   radius_ = options_.max_interface_move * ell;
   if (r == Role::kCurve) {
-    origin_ = mesh_.points[curve_ends_[v][0]];
-    axis_ = mesh_.points[curve_ends_[v][1]] - origin_;
+    const auto [a, b] = curve_ends_[v];
+    const auto [a2, b2] = curve_far_[v];
+    const Vec3 &pa = mesh_.points[a], &pb = mesh_.points[b];
+    if (a2 >= 0 && b2 >= 0 && !pending_[a2] && !pending_[b2] && a2 != b && b2 != a) {
+      // The cubic through the four curve neighbours (chord-length parameters, v halfway between
+      // its neighbours), at v: Lagrange interpolation; its tangent there is the line v slides on.
+      // The chord between the two neighbours is off a curve of curvature k by k h^2 / 8.
+      const Vec3 &qa = mesh_.points[a2], &qb = mesh_.points[b2];
+      const double half = 0.5 * (pb - pa).norm();
+      const std::array<double, 4> t = {-half - (pa - qa).norm(), -half, half, half + (qb - pb).norm()};
+      const std::array<const Vec3*, 4> x = {&qa, &pa, &pb, &qb};
+      Vec3 p = Vec3::Zero();
+      for (int i = 0; i < 4; ++i) {
+        double w = 1;
+        for (int j = 0; j < 4; ++j)
+          if (j != i) w *= (0 - t[j]) / (t[i] - t[j]);
+        p += w * *x[i];
+      }
+      // A curve that turns by more than 30 degrees at a neighbour (the angle between the chords
+      // a2-a and a-b, or a-b and b-b2) bends within a few edges: a vertex off the cubic there
+      // need not have moved.
+      const double cos30 = std::sqrt(3.0) / 2;
+      auto turn_ok = [&](const Vec3& u, const Vec3& w) {
+        return u.dot(w) >= cos30 * u.norm() * w.norm();
+      };
+      if (!turn_ok(pa - qa, pb - pa) || !turn_ok(pb - pa, qb - pb))
+        fit_error_ = std::numeric_limits<double>::infinity();
+      if (half > 0 && p.allFinite()) {
+        origin_ = p;
+        axis_ = (pb - pa).normalized();
+        kind_ = Kind::kLine;
+        return true;
+      }
+    }
+    // Near the curve's ends (or a curve that turns sharply), only the chord: too rough a fit
+    // to tell a pushed vertex from a bend.
+    fit_error_ = std::numeric_limits<double>::infinity();
+    origin_ = pa;
+    axis_ = pb - origin_;
     kind_ = Kind::kSegment;
     return axis_.squaredNorm() > 0;
   }
   if (r != Role::kSurface) return false;
-  const auto& ring = patch_ring_[v];
+  std::vector<int32_t> ring;
+  for (int32_t w : patch_ring_[v])
+    if (!pending_[w]) ring.push_back(w);
   // A surface vertex on a sharp fold of its patch (a boundary box edge) is held like a corner.
   const bool corner_stage = stage >= 3;
   if (ring.size() < 3) return corner_stage;
@@ -225,6 +272,7 @@ bool Untangler::SetUpClassConstraint(int32_t v, int stage) {
   const auto ev = es.eigenvalues();  // increasing
   if (!(ev(1) > 0) || ev(0) > kCurvedRing * ev(1)) return corner_stage;
   const bool flat = ev(0) <= kFlatRing * ev(1);
+  fit_error_ = std::sqrt(ev(0) / double(ring.size())) / ell;  // rms off the ring's plane
   origin_ = c;
   axis_ = es.eigenvectors().col(0).normalized();
   kind_ = Kind::kPlane;
@@ -235,7 +283,8 @@ bool Untangler::SetUpClassConstraint(int32_t v, int stage) {
   e2_ = axis_.cross(e1_);
   std::vector<int32_t> pts = ring;
   for (int32_t w : ring)
-    for (int32_t x : patch_ring_[w]) pts.push_back(x);
+    for (int32_t x : patch_ring_[w])
+      if (!pending_[x]) pts.push_back(x);
   std::sort(pts.begin(), pts.end());
   pts.erase(std::unique(pts.begin(), pts.end()), pts.end());
   pts.erase(std::remove(pts.begin(), pts.end(), v), pts.end());
@@ -251,6 +300,7 @@ bool Untangler::SetUpClassConstraint(int32_t v, int stage) {
     const Eigen::VectorXd coef = a.colPivHouseholderQr().solve(z);
     const double rms = std::sqrt((a * coef - z).squaredNorm() / double(pts.size()));
     if (coef.allFinite() && rms < 0.05) {
+      fit_error_ = rms;
       for (int i = 0; i < 6; ++i) quadric_[i] = coef(i);
       scale_ = ell;
       kind_ = Kind::kQuadric;
@@ -453,6 +503,9 @@ absl::StatusOr<UntangleResult> Untangler::Run(
   role_.assign(nv, Role::kInterior);
   patch_ring_.assign(nv, {});
   curve_ends_.assign(nv, {-1, -1});
+  curve_far_.assign(nv, {-1, -1});
+  suspect_.assign(nv, 0);
+  pending_.assign(nv, 0);
   auto take = [&](const InterfaceStructure& iface, bool at_tangle) {
     auto mine = [&](int32_t v) { return bool(tangled[v]) == at_tangle; };
     for (size_t v = 0; v < nv; ++v) {
@@ -484,6 +537,8 @@ absl::StatusOr<UntangleResult> Untangler::Run(
           continue;
         }
         curve_ends_[v] = {c.vertices[(i + n - 1) % n], c.vertices[(i + 1) % n]};
+        if (c.closed ? n >= 5 : (i >= 2 && i + 2 < n))
+          curve_far_[v] = {c.vertices[(i + n - 2) % n], c.vertices[(i + 2) % n]};
       }
     }
   };
@@ -521,28 +576,62 @@ absl::StatusOr<UntangleResult> Untangler::Run(
     };
     std::vector<int32_t> touched;
     for (int pass = 0; pass < 3 && !bad.empty(); ++pass) {
-      std::vector<int32_t> cand;
+      // The pushed vertices. A vertex pushed through its star inverts tets around it: each of
+      // them has it, and its neighbours are each in only some (they do not share a tet with
+      // another pushed vertex). So in each inverted tet the vertex in the most inverted tets
+      // (ties: the farthest off the fit of its class, in local edge lengths) is the centre of
+      // its fold; an interface vertex there, with a fit to trust, is taken for pushed if no
+      // other vertex of the tet is in as many. So is the tet's vertex farthest off its fit, if
+      // clearly off (a vertex between two folds can be in more inverted tets). Its neighbours
+      // look off too (it is in their fits), and a vertex of a small, strongly curved label can be
+      // off a fit through its neighbours without having moved: neither is put onto a fit (their
+      // moves keep every label's volume, SetUpConstraint).
+      std::map<int32_t, double> off;
+      auto offset_of = [&](int32_t w) {  // -1: no fit to trust
+        auto [it, fresh] = off.try_emplace(w, -1.0);
+        if (fresh && (role_[w] == Role::kSurface || role_[w] == Role::kCurve) &&
+            SetUpClassConstraint(w, 2) && kind_ != Kind::kFree && std::isfinite(fit_error_)) {
+          offset_ = Vec3::Zero();
+          const double ell = local_length(w);
+          if (ell > 0) it->second = (Constrain(w, mesh_.points[w]) - mesh_.points[w]).norm() / ell;
+        }
+        return it->second;
+      };
+      std::map<int32_t, int> in_bad;
       for (int32_t t : bad)
-        for (int32_t w : mesh_.tets[t])
-          if (role_[w] == Role::kSurface || role_[w] == Role::kCurve) cand.push_back(w);
-      std::sort(cand.begin(), cand.end());
-      cand.erase(std::unique(cand.begin(), cand.end()), cand.end());
-      // Farthest off first (in local edge lengths): a pushed vertex is in its neighbours'
-      // fits, which make them look off too until it is back.
-      std::vector<std::pair<double, int32_t>> by_offset;
-      for (int32_t v : cand) {
-        if (!SetUpConstraint(v, 2)) continue;
-        const double ell = local_length(v);
-        if (ell > 0) by_offset.push_back({-(Constrain(v, mesh_.points[v]) - mesh_.points[v]).norm() / ell, v});
+        for (int32_t w : mesh_.tets[t]) ++in_bad[w];
+      for (int32_t t : bad) {
+        const Tet& q = mesh_.tets[t];
+        int32_t centre = q[0], farthest = -1;
+        for (int32_t w : q) {
+          if (in_bad[w] > in_bad[centre] || (in_bad[w] == in_bad[centre] && offset_of(w) > offset_of(centre)))
+            centre = w;
+          if (offset_of(w) >= 0 && (farthest < 0 || offset_of(w) > offset_of(farthest))) farthest = w;
+        }
+        // The centre, where no other vertex of the tet is in as many inverted tets.
+        bool clear_centre = in_bad[centre] >= 2 && offset_of(centre) >= 0;
+        for (int32_t w : q)
+          if (w != centre && in_bad[w] == in_bad[centre]) clear_centre = false;
+        if (clear_centre) suspect_[centre] = pending_[centre] = 1;
+        // The one farthest off, if clearly off (also 3 times farther than the fit's own points
+        // are from it): a vertex of a neighbour's fold can have more inverted tets.
+        if (farthest >= 0) {
+          SetUpClassConstraint(farthest, 2);
+          const double o = offset_of(farthest);
+          if (o > kClearlyOff && o > 3 * fit_error_) suspect_[farthest] = pending_[farthest] = 1;
+        }
       }
+      // Farthest off first.
+      std::vector<std::pair<double, int32_t>> by_offset;
+      for (auto [w, o] : off)
+        if (pending_[w]) by_offset.push_back({-o, w});
       std::sort(by_offset.begin(), by_offset.end());
       std::vector<int32_t> moved_now;
       for (auto [minus_off, v] : by_offset) {
-        if (!SetUpConstraint(v, 2)) continue;
+        // Its fit now without the other pushed vertices not yet back.
+        if (!SetUpClassConstraint(v, 2) || kind_ == Kind::kFree) continue;
+        offset_ = Vec3::Zero();
         const Vec3 x = mesh_.points[v];
-        // Only a vertex clearly off its class (0.15 local edge lengths: farther than a smooth
-        // patch's vertex lies from the surface fitted through its neighbours).
-        if ((Constrain(v, x) - x).norm() <= kClearlyOff * local_length(v)) continue;
         auto count_bad = [&](const Vec3& at) {
           int n = 0;
           for (int32_t t : vt_.of(v)) {
@@ -553,29 +642,31 @@ absl::StatusOr<UntangleResult> Untangler::Run(
           }
           return n;
         };
-        // A surface vertex: onto the fit, then along it (Escobar's objective on the class, as
-        // in the interface stage): a push is seldom along the normal, and the tangential part
-        // left would keep tets inverted. A curve vertex: onto the chord only (sliding along a
-        // chord leaves a curved curve). Kept where it lowers the inverted tets around v.
+        // Where it was is not in the data: on its class's fit, halfway between its neighbours
+        // (a surface vertex: above its patch ring's centroid; a curve vertex: the cubic through
+        // its curve neighbours, or the chord's point nearest to it). Taken as the labels' volume
+        // in its star: a surface vertex then slides where that volume is kept (Escobar's
+        // objective, SetUpVolumeConstraint), as a push is seldom along the normal and the
+        // tangential part left would keep tets inverted. Kept where it lowers the inverted tets
+        // around v.
         const char was_moved = moved_[v];
         const int before = count_bad(x);
-        if (role_[v] == Role::kSurface) {
-          if (!Optimize(v, 2, false)) continue;
-        } else {
-          mesh_.points[v] = Constrain(v, x);
-          moved_[v] = 1;
-        }
+        mesh_.points[v] = Constrain(v, kind_ == Kind::kSegment ? x : origin_);
+        moved_[v] = 1;
+        if (role_[v] == Role::kSurface) Optimize(v, 2, false);
         if (count_bad(mesh_.points[v]) >= before) {
           mesh_.points[v] = x;
           moved_[v] = was_moved;
           continue;
         }
+        pending_[v] = 0;
         moved_now.push_back(v);
       }
       if (moved_now.empty()) break;
       Rescan(&bad, moved_now);
       touched.insert(touched.end(), moved_now.begin(), moved_now.end());
     }
+    std::fill(pending_.begin(), pending_.end(), 0);
     if (!touched.empty()) {
       result.stages.push_back(Progress("interface_projection", 1));
       if (on_stage) on_stage(result.stages.back());

@@ -54,16 +54,18 @@ struct UntangleResult {
 
 // Moves vertices of `mesh` (consistently oriented, `neighbors` its tet adjacency) in stages,
 // each only as long as it makes progress. Classes: the pipeline's (feature_angle) away from the
-// tangle, from the labels alone at the vertices of tangled tets. First, interface vertices of
-// tangled tets that are clearly off their class (pushed off their patch or curve) are put back
-// on it (farthest off first; a surface vertex then slides along it), where that lowers the
-// inverted tets around them. Then Escobar's objective: (1) interior vertices only; (2) also
-// surface and curve vertices, within max_interface_move local edge lengths of their position:
-// one still clearly off its class onto it (the surface through its patch neighbours: a quadric
+// tangle, from the labels alone at the vertices of tangled tets. First, the interface vertices
+// taken for pushed off their class (the centre of a fold of inverted tets, or clearly off the fit
+// of their class) are put back on it, where that lowers the inverted tets around them: a surface
+// vertex above its patch ring's centroid on the surface through its patch neighbours (a quadric
 // fitted to the patch's 2-ring, or its least-squares plane when flat; a ring that is neither,
-// e.g. on a sharp fold, holds the vertex; the segment between a curve vertex's two curve
-// neighbours), any other only where every label's volume in its star stays as it is; (3) only if tets are still inverted, also corners and held vertices, freely
-// (counted as moved_corners). Works on the vertices of the non-positive tets and, when a sweep
+// e.g. on a sharp fold, holds the vertex), then slid where the labels' volumes in its star stay
+// as they are there; a curve vertex onto the cubic through its four curve neighbours (none near
+// a curve's end or sharp bend). Then Escobar's objective: (1) interior vertices only; (2) also
+// surface and curve vertices, within max_interface_move local edge lengths of their position:
+// a pushed one still clearly off its class onto it, any other only where every label's volume
+// in its star stays as it is; (3) only if tets are still inverted, also corners and held
+// vertices, freely (counted as moved_corners). Works on the vertices of the non-positive tets and, when a sweep
 // stalls, up to 3 rings around them; once untangled, two smoothing sweeps (same objective,
 // never making a tet non-positive) over the moved vertices' neighbourhood. Vertices are
 // visited in index order (deterministic). `on_stage` is called after every stage. On failure
