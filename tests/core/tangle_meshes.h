@@ -46,11 +46,11 @@ inline std::map<int32_t, double> Volumes(const SegmentedMesh& m) {
 // Pushes k vertices of the given class (no two in one tet) through the face opposite them in
 // one of their tets: to 30 % of their distance beyond that face's plane, as a bad smoother or a
 // large deformation leaves them.
-// Interface vertices are taken only where every label around them holds at least
+// Interface vertices are taken on material interfaces only unless `exterior_too`, and only where every label around them holds at least
 // `min_label_volume` (in cubed mean edge lengths): a label of a few tets (gmsh_multi_small has
 // one of 0.6 h^3) changes its volume by more than 2e-3 for any vertex move of 0.01 h.
 inline std::vector<int32_t> Push(SegmentedMesh& m, int k, VertexClass want, uint64_t seed,
-                          double min_label_volume = 50) {
+                          double min_label_volume = 50, bool exterior_too = false) {
   double h = 0;
   for (const Tet& q : m.tets)
     for (auto [a, b] : kTetEdges) h += (m.points[q[a]] - m.points[q[b]]).norm();
@@ -74,7 +74,7 @@ inline std::vector<int32_t> Push(SegmentedMesh& m, int k, VertexClass want, uint
     bool exterior = false;  // material interfaces only (see the tests' comment)
     for (int32_t s : star)
       for (int f = 0; f < 4; ++f) exterior |= (*nb)[s][f] == kNoTet && m.tets[s][f] != v;
-    if (want != VertexClass::kInterior && exterior) continue;
+    if (want != VertexClass::kInterior && exterior && !exterior_too) continue;
     bool small_label = false;
     for (int32_t s : star) small_label |= volumes.at(m.labels[s]) < min_label_volume * h * h * h;
     if (want != VertexClass::kInterior && small_label) continue;

@@ -11,6 +11,7 @@
 #include <gtest/gtest.h>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 
 #include "core/interfaces/interface_structure.h"
 #include "core/io/mesh_io.h"
@@ -95,10 +96,10 @@ struct Case {
 };
 
 void ExpectUntangles(const SegmentedMesh& original, const Case& c, uint64_t seed,
-                     bool compare_improve, double volume_tolerance = 2e-3) {
+                     bool compare_improve, double volume_tolerance = 2e-3, bool exterior_too = false) {
   SCOPED_TRACE(absl::StrCat("K=", c.k, " ", c.where == VertexClass::kInterior ? "interior" : "interface"));
   SegmentedMesh m = original;
-  const std::vector<int32_t> pushed = Push(m, c.k, c.where, seed);
+  const std::vector<int32_t> pushed = Push(m, c.k, c.where, seed, 50, exterior_too);
   const SegmentedMesh pushed_mesh = m;
   ReorderEachTetPositive(m);
   if (getenv("TANGLE_DEBUG")) {
@@ -147,8 +148,21 @@ void ExpectUntangles(const SegmentedMesh& original, const Case& c, uint64_t seed
   EXPECT_EQ(steps.back().counters.at("moved_corners"), 0);
   if (getenv("TANGLE_DEBUG"))
     for (int32_t v : pushed)
-      fprintf(stderr, "  pushed %d: pushed off by %.4f, left off by %.4f\n", v,
-              (pushed_mesh.points[v] - original.points[v]).norm(), (m.points[v] - original.points[v]).norm());
+{
+      std::map<int32_t, double> dv;
+      for (size_t t = 0; t < m.tets.size(); ++t) {
+        const Tet& q = original.tets[t];
+        if (std::find(q.begin(), q.end(), v) == q.end()) continue;
+        SegmentedMesh a = original;
+        const double v0 = TetVolume(a, t);
+        a.points[v] = m.points[v];
+        dv[original.labels[t]] += TetVolume(a, t) - v0;
+      }
+      std::string d;
+      for (auto [l, x] : dv) d += absl::StrCat(" ", l, ":", absl::StrFormat("%.2e", x / Volumes(original).at(l)));
+      fprintf(stderr, "  pushed %d: pushed off by %.4f, left off by %.4f; own dV/V%s\n", v,
+              (pushed_mesh.points[v] - original.points[v]).norm(), (m.points[v] - original.points[v]).norm(), d.c_str());
+}
   // Every label's volume within 2e-3 of the mesh before it was tangled.
   const auto v0 = Volumes(original), v1 = Volumes(m);
   if (getenv("TANGLE_DEBUG")) {
@@ -229,14 +243,28 @@ TEST(Tangle, UntanglesPushedVerticesOfTheCorpusMesh) {
     ExpectUntangles(*read, c, 29 + c.k, /*compare_improve=*/c.k == 5);
   // Pushed off curved interfaces, a vertex is put back on the quadric fitted through its patch
   // neighbours, not exactly where it was: every label within 2e-3 on these seeds (K = 5:
-  // 7.2e-4, K = 20: 1.4e-3); other seeds leave labels of a few h^3 further off (see the notes).
+  // 7.2e-4, K = 20: 1.5e-3); a few other seeds leave a label up to 2.1e-3 off (see the notes).
   ExpectUntangles(*read, Case{5, VertexClass::kSurface}, 34, /*compare_improve=*/true);
   ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 49, /*compare_improve=*/false);
-  // Measurement, not a test: TANGLE_EXTRA_SEEDS=N runs N more seeds of both (no volume bound)
-  // and, with TANGLE_DEBUG=1, prints each case's worst label drift ("worst label").
-  if (const char* n = getenv("TANGLE_EXTRA_SEEDS"))
-    for (int seed = 100; seed < 100 + atoi(n); ++seed)
-      for (int k : {5, 20}) ExpectUntangles(*read, Case{k, VertexClass::kSurface}, seed, false, 1.0);
+  // Neighbours of pushed vertices on small curved labels (labels 6 and 13, 4e-4 and 8e-4 of the
+  // volume) were put onto poor fits too: 3.5e-2 on this seed before only the pushed vertices
+  // were (now 1.1e-3). Exterior boundary vertices pushed as well: 1.9e-4.
+  ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 101, /*compare_improve=*/false);
+  ExpectUntangles(*read, Case{20, VertexClass::kSurface}, 100, /*compare_improve=*/false, 2e-3,
+                  /*exterior_too=*/true);
+  // Measurement, not a test: TANGLE_EXTRA_SEEDS=N runs N more seeds (from TANGLE_SEED0, else
+  // 100) of K = 5 and 20 (TANGLE_K: only that K; TANGLE_EXTERIOR=1: exterior boundary vertices
+  // may be pushed too), with no volume bound; with TANGLE_DEBUG=1 each case prints its worst
+  // label drift ("worst label").
+  auto env = [](const char* name, int otherwise) {
+    const char* v = getenv(name);
+    return v ? atoi(v) : otherwise;
+  };
+  const int seed0 = env("TANGLE_SEED0", 100), k_only = env("TANGLE_K", 0);
+  for (int seed = seed0; seed < seed0 + env("TANGLE_EXTRA_SEEDS", 0); ++seed)
+    for (int k : {5, 20})
+      if (k_only == 0 || k == k_only)
+        ExpectUntangles(*read, Case{k, VertexClass::kSurface}, seed, false, 1.0, env("TANGLE_EXTERIOR", 0) != 0);
 }
 }  // namespace
 }  // namespace tetflow
