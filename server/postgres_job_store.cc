@@ -69,8 +69,7 @@ constexpr int64_t kMigrationLock = 0x7465746666c6f77;
 
 constexpr char kJobColumns[] = "owner, data, fingerprint";
 
-// The channel of every change (the statements' pg_notify calls name it too); the payload is
-// "job_id sequence state" (job ids have no spaces).
+// The channel of every change; the payload is "job_id sequence state" (job ids have no spaces).
 constexpr char kChannel[] = "tetflow_events";
 
 }  // namespace
@@ -341,14 +340,11 @@ namespace {
 // the caller's). A lease lives while the job is RUNNING (or claimed and still QUEUED): storing
 // QUEUED (a re-queue, the submit event) or a terminal state frees it. A cancel request
 // outlives a re-queue (its next server cancels it at once) and ends with the job.
-// pg_notify is sent at commit: a watcher woken by it finds the event stored.
 absl::Status StoreEvent(pg_conn* conn, const std::string& where, const v1::JobEvent& event, const StoredJob* job) {
   absl::StatusOr<PGresult*> r;
   if (job == nullptr) {
     r = Exec(conn, where, "insert event",
-             "WITH ev AS (INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea) "
-             "RETURNING job_id) "
-             "SELECT pg_notify('tetflow_events', ev.job_id || ' ' || $2::bigint || ' 0') FROM ev",
+             "INSERT INTO events (job_id, seq, data) VALUES ($1::text, $2::bigint, $3::bytea)",
              {Bin(event.job_id()), Num(event.sequence()), Bin(event.SerializeAsString())});
   } else {
     r = Exec(conn, where, "store event",
@@ -359,8 +355,7 @@ absl::Status StoreEvent(pg_conn* conn, const std::string& where, const v1::JobEv
              " lease_expires = CASE WHEN $4::integer = $6::integer THEN lease_expires END, "
              " cancel_requested = cancel_requested AND $4::integer IN ($6::integer, $7::integer) "
              "FROM ev WHERE jobs.job_id = ev.job_id RETURNING jobs.job_id) "
-             "SELECT up.job_id, pg_notify('tetflow_events', up.job_id || ' ' || $2::bigint || ' ' || $4::integer) "
-             "FROM up",
+             "SELECT job_id FROM up",
              {Bin(event.job_id()), Num(event.sequence()), Bin(event.SerializeAsString()), Num(job->job.state()),
               Bin(job->job.SerializeAsString()), Num(v1::RUNNING), Num(v1::QUEUED)});
   }
@@ -379,11 +374,24 @@ absl::Status StoreEvent(pg_conn* conn, const std::string& where, const v1::JobEv
   return absl::OkStatus();
 }
 
+// Tells the listening servers about a committed change. In a transaction of its own, after the
+// change's: a NOTIFY in the change's transaction would hold PostgreSQL's notification lock
+// through that commit's WAL flush, serialising every server's commits; this one writes no WAL
+// of its own and commits without waiting for a flush. A notification lost in between (the
+// server dies) is made up by the watchers' safety-net read.
+void Notify(pg_conn* conn, const std::string& where, const std::string& job_id, int64_t seq, int state) {
+  auto r = Exec(conn, where, "notify", "SELECT pg_notify('tetflow_events', $1::text)",
+                {Bin(absl::StrCat(job_id, " ", seq, " ", state))});
+  if (r.ok()) PQclear(*r);
+}
+
 }  // namespace
 
 absl::Status PostgresJobStore::AppendEvent(const v1::JobEvent& event, const StoredJob* job) {
   Borrowed held(this);
-  return StoreEvent(held.get(), where_, event, job);
+  absl::Status s = StoreEvent(held.get(), where_, event, job);
+  if (s.ok()) Notify(held.get(), where_, event.job_id(), event.sequence(), job ? int(job->job.state()) : 0);
+  return s;
 }
 
 absl::Status PostgresJobStore::AppendEventAndPublish(const v1::JobEvent& event, const StoredJob& job,
@@ -421,6 +429,7 @@ absl::Status PostgresJobStore::AppendEventAndPublish(const v1::JobEvent& event, 
     return fail(absl::FailedPreconditionError(
         absl::StrCat("job '", id, "': no stored ", staged, " to publish as its ", name)));
   if (auto s = step("store outcome", "COMMIT", {}); !s.ok()) return fail(s);
+  Notify(conn_, where_, id, event.sequence(), int(job.job.state()));
   return absl::OkStatus();
 }
 
@@ -488,8 +497,9 @@ absl::Status PostgresJobStore::DeleteJob(const std::string& job_id) {
   TETFLOW_PG_RUN(d, "delete job",
                  "WITH b AS (DELETE FROM blobs WHERE job_id = $1::text), "
                  "j AS (DELETE FROM jobs WHERE job_id = $1::text RETURNING job_id) "
-                 "SELECT pg_notify('tetflow_events', j.job_id || ' ' || $2::bigint || ' 0') FROM j",
-                 Bin(job_id), Num(StoreChange::kDeleted));
+                 "SELECT job_id FROM j",
+                 Bin(job_id));
+  if (d.rows() > 0) Notify(conn_, where_, job_id, StoreChange::kDeleted, 0);
   return absl::OkStatus();
 }
 

@@ -75,7 +75,7 @@ class PostgresJobStore : public JobStore {
   absl::Status RequestCancel(const std::string& job_id) override;
   absl::StatusOr<int64_t> CountQueued() override;
   // LISTEN on one connection of its own (every event and delete is NOTIFYed on one channel
-  // with "job_id sequence state" as payload). A lost connection is re-made every half second;
+  // with "job_id sequence state" as payload, just after its commit). A lost connection is re-made every half second;
   // once it is back, fn gets the "look again" change.
   std::unique_ptr<ChangeSubscription> SubscribeChanges(StoreChangeFn fn) override;
   // Session advisory locks (on the tenant's name; on the queue), each held on one pooled
