@@ -4,9 +4,11 @@
 // directory removed) when the object goes. Every step is bounded by `timeout`.
 #pragma once
 
+#include <fcntl.h>
 #include <pwd.h>
 #include <stdlib.h>
 #include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -87,6 +89,7 @@ class PostgresTestServer {
       return nullptr;
     }
     s->started_ = true;
+    s->StartWatchdog();
     return s;
   }
 
@@ -96,6 +99,10 @@ class PostgresTestServer {
     if (!dir_.empty() && std::getenv("TETFLOW_KEEP_PG") == nullptr) {
       std::error_code ec;
       std::filesystem::remove_all(dir_, ec);
+    }
+    if (watchdog_fd_ >= 0) {
+      ::close(watchdog_fd_);  // the watchdog finds nothing left to stop and ends
+      ::waitpid(watchdog_, nullptr, 0);
     }
   }
 
@@ -142,8 +149,36 @@ class PostgresTestServer {
     return s;
   }
 
+  // A test process killed from outside (a ctest timeout, SIGKILL) never runs the destructor:
+  // a detached shell waits for the end of a pipe that only this process holds (close-on-exec,
+  // so no child server keeps it), then stops the cluster and removes its directory.
+  void StartWatchdog() {
+    int p[2];
+    if (::pipe2(p, O_CLOEXEC) != 0) return;
+    const std::string cleanup =
+        "cat >/dev/null; cd / && timeout 60 " + as_user_ + "'" + bin_ + "/pg_ctl' -D '" + dir_ +
+        "/data' -m immediate -w -t 30 stop >/dev/null 2>&1" +
+        (std::getenv("TETFLOW_KEEP_PG") ? std::string() : "; rm -rf '" + dir_ + "'");
+    const pid_t pid = ::fork();
+    if (pid == 0) {
+      ::setsid();  // outlives a kill of the test's process group
+      ::dup2(p[0], 0);
+      ::execl("/bin/sh", "sh", "-c", cleanup.c_str(), static_cast<char*>(nullptr));
+      ::_exit(127);
+    }
+    ::close(p[0]);
+    if (pid < 0) {
+      ::close(p[1]);
+      return;
+    }
+    watchdog_ = pid;
+    watchdog_fd_ = p[1];
+  }
+
   std::string bin_, dir_, as_user_;
   bool started_ = false;
+  pid_t watchdog_ = -1;
+  int watchdog_fd_ = -1;
 };
 
 }  // namespace tetflow::testing
