@@ -33,6 +33,23 @@ absl::Status UntangleStep(SegmentedMesh& mesh, const ImproveOptions& options,
   if (absl::Status s = OrientConsistently(mesh, *nb, &flipped); !s.ok()) return s;
   const TangleReport tangle = FindTangle(mesh, *nb);
   if (!tangle.tangled() && tangle.degenerate == 0) return absl::OkStatus();
+  // Untangling repairs local folds: vertices pushed through their stars. A mesh with more than
+  // a quarter of its tets inverted or flat (flattened, or a slab of it mirrored) is folded as a
+  // whole: there is no untangled neighbourhood to restore it from, and the sweeps would run for
+  // minutes before failing.
+  if (const int64_t nonpositive = tangle.inverted + tangle.degenerate;
+      nonpositive * 4 > int64_t(mesh.tets.size())) {
+    std::vector<std::string> first;
+    for (int32_t t : tangle.first_inverted)
+      first.push_back(absl::StrFormat("tet %d (label %d)", t + 1, mesh.labels[t]));
+    return absl::InvalidArgumentError(absl::StrFormat(
+        "cannot untangle: %d of %d tets (%.0f %%) are inverted (%d) or flat (%d); untangling "
+        "repairs local folds (at most a quarter of the tets), this mesh is folded or flattened as "
+        "a whole%s%s; the mesh is left unchanged",
+        nonpositive, mesh.tets.size(), 100.0 * double(nonpositive) / double(mesh.tets.size()),
+        tangle.inverted, tangle.degenerate, first.empty() ? "" : "; the first inverted: ",
+        absl::StrJoin(first, ", ")));
+  }
 
   const std::vector<Vec3> input = mesh.points;
   auto last = t_start;

@@ -4,6 +4,7 @@
 // from.
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <map>
 #include <random>
 #include <set>
@@ -59,6 +60,82 @@ TEST(Tangle, WhatCannotBeUntangledIsNamedAndLeftUnchanged) {
   EXPECT_EQ(r->left_count, CountInverted(before).inverted);
   ASSERT_FALSE(r->left.empty());
   for (int32_t t : r->left) EXPECT_LT(TetVolume(before, t), 0);
+}
+
+// Hostile tangles: each ends in an untangled mesh or a clear InvalidArgument naming the problem
+// (never an internal error), in bounded time, the mesh unchanged when refused. A mesh folded or
+// flattened as a whole (more than a quarter of its tets inverted or flat) is refused at once;
+// before, a flattened corpus mesh ran for more than 10 minutes and a mirrored slab for 3 before
+// failing.
+TEST(Tangle, HostileTanglesEndInAnUntangledMeshOrAClearRefusal) {
+  struct Hostile {
+    const char* name;
+    std::function<void(SegmentedMesh&)> make;
+    bool refused_up_front;
+  };
+  const std::vector<Hostile> cases = {
+      {"every vertex flattened onto z = 0", [](SegmentedMesh& m) { for (Vec3& p : m.points) p.z() = 0; }, true},
+      {"a slab mirrored", [](SegmentedMesh& m) {
+         for (Vec3& p : m.points)
+           if (std::abs(p.x() - 3) < 2.5) p.x() = 6 - p.x();
+       }, true},
+      {"box corners pushed inside", [](SegmentedMesh& m) {
+         for (Vec3& p : m.points)
+           if ((p.array() == 0 || p.array() == 6).all()) p += 1.5 * (Vec3(3, 3, 3) - p).normalized();
+       }, false},
+      {"curve vertices pushed", [](SegmentedMesh& m) { Push(m, 4, VertexClass::kCurve, 5, 0, true); }, false},
+      {"a vertex sent 100 cells away", [](SegmentedMesh& m) { m.points[100].x() += 100; }, false},
+      {"vertices pushed 6 times as deep", [](SegmentedMesh& m) {
+         const SegmentedMesh before = m;
+         const auto pushed = Push(m, 5, VertexClass::kInterior, 9);
+         for (int32_t v : pushed) m.points[v] = before.points[v] + 5.0 * (m.points[v] - before.points[v]);
+       }, false},
+      {"vertices put onto a neighbour", [](SegmentedMesh& m) {
+         const VertexTets vt = BuildVertexTets(m);
+         for (int32_t v : {50, 120, 200}) {
+           const Tet& q = m.tets[vt.of(v)[0]];
+           m.points[v] = m.points[q[0] == v ? q[1] : q[0]];
+         }
+       }, false},
+  };
+  for (const Hostile& h : cases) {
+    SCOPED_TRACE(h.name);
+    SegmentedMesh m = TwoLabelGrid();
+    h.make(m);
+    ReorderEachTetPositive(m);
+    ValidateReport vr;
+    const absl::Status read = ValidateAndOrient(m, {.allow_tangled = true}, nullptr, &vr);
+    if (getenv("TANGLE_DEBUG")) fprintf(stderr, "%s: %s, %zu inverted\n", h.name, read.ToString().c_str(), vr.inverted);
+    if (!read.ok()) {  // refused on reading (a wound star, a crossing boundary): with the reason
+      EXPECT_EQ(read.code(), absl::StatusCode::kInvalidArgument) << read;
+      continue;
+    }
+    const TangleReport in = CountInverted(m);
+    EXPECT_GT(in.inverted + in.degenerate, 0);
+    const SegmentedMesh kept = m;
+    ImproveOptions o;
+    o.untangle = true;
+    o.threads = 1;
+    o.outer_iterations = 1;
+    std::vector<std::string> steps;
+    auto r = Improve(m, o, [&](const StepReport& s) { steps.push_back(s.step); }, nullptr);
+    if (getenv("TANGLE_DEBUG")) fprintf(stderr, "  -> %s\n", r.ok() ? "untangled" : r.status().ToString().substr(0, 160).c_str());
+    if (r.ok()) {
+      EXPECT_FALSE(h.refused_up_front);
+      EXPECT_EQ(CountInverted(m).inverted, 0);
+      auto nb = BuildTetNeighbors(m);
+      ASSERT_TRUE(nb.ok());
+      EXPECT_FALSE(FindTangle(m, *nb).tangled());
+      continue;
+    }
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << r.status();
+    EXPECT_NE(r.status().message().find("untangle"), std::string::npos) << r.status();
+    EXPECT_EQ(m.points, kept.points);
+    if (h.refused_up_front) {
+      EXPECT_NE(r.status().message().find("as a whole"), std::string::npos) << r.status();
+      EXPECT_TRUE(steps.empty());  // refused before any sweep
+    }
+  }
 }
 
 // A cancel that arrives while untangling ends Improve as Cancelled (a server job then ends
