@@ -91,7 +91,7 @@ bool SurfaceStaysCovered(const GeomContext& ctx, int32_t v, const Vec3& p, doubl
   if (patch < 0) return true;
   const std::vector<Vec3>& op = ctx.original.points();
   const std::vector<Tri>& otri = ctx.original.triangles();
-  constexpr int kMax = 96;
+  constexpr int kMax = 4;  // v and the corners of its hint triangle
   int32_t cand[kMax];
   int n = 0;
   auto add = [&](int32_t w) {
@@ -100,7 +100,7 @@ bool SurfaceStaysCovered(const GeomContext& ctx, int32_t v, const Vec3& p, doubl
       if (cand[k] == w) return;
     if (n < kMax) cand[n++] = w;
   };
-  auto add_hint = [&](int32_t u) {
+  auto add_hint = [&](int32_t u) {  // the corners of the input triangle under u
     const int32_t h = ctx.hint[u];
     if (h < 0 || size_t(h) >= otri.size() || ctx.original.triangle_patch()[h] != patch) return;
     for (int32_t w : otri[h]) add(w);
@@ -108,9 +108,6 @@ bool SurfaceStaysCovered(const GeomContext& ctx, int32_t v, const Vec3& p, doubl
   // v's own input position, when v is an input vertex of this patch.
   if (size_t(v) < op.size()) add(v);
   add_hint(v);
-  for (int32_t t : ctx.tris_of(v))
-    for (int32_t u : ctx.iface.triangles[t])
-      if (u != v && ctx.iface.vertex_class[u] == VertexClass::kSurface && ctx.orig_patch[u] == patch) add_hint(u);
   const Vec3& x = ctx.mesh->points[v];
   const auto& pts = ctx.mesh->points;
   for (int k = 0; k < n; ++k) {

@@ -17,10 +17,10 @@ namespace tetflow {
 // interface triangles, or no farther than it is with v where it is now (a move is not blocked by
 // what it does not make worse).
 // - Surface vertex: the input points tested are v's own input position and the corners of the
-//   input triangles on which v and its surface neighbours of the same patch lie (their hints),
-//   against v's fan. A point whose nearest point on the current fan is on the fan's rim (the
-//   link edges, which the move leaves in place) is left out: a neighbouring fan covers it at
-//   least as closely, whatever v does.
+//   input triangle under v (its hint), against v's fan. A fan point with barycentric weight w at
+//   v moves by w |p - x|: the input points near v are the ones a move can leave behind. A point
+//   whose nearest point on the current fan is on the fan's rim (the link edges, which the move
+//   leaves in place) is left out: a neighbouring fan covers it at least as closely.
 // - Curve vertex: the vertices of the input polyline between v's two curve neighbours a and b,
 //   against the chords [a, p] and [p, b]. The distance from a segment is convex along each input
 //   segment, so the polyline's vertices are where it is largest: this test is exact for curves.
