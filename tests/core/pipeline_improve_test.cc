@@ -177,12 +177,14 @@ TEST(VolumeCorrection, GivesEveryLabelItsVolumeBackWithoutLoweringTheWorstTet) {
 
 // On staircase input (every tet good, the interfaces voxel steps) fairing trades angles for
 // smoothness; with keep_min_dihedral (the default) no step takes the smallest dihedral angle
-// below the input's, and the interfaces are still faired. Without it the same run loses angle.
+// below the input's, and the interfaces are still faired. Without it, and with the interfaces
+// let farther from the input (0.6 h, as suggested for voxel input), the same run loses angle.
 TEST(Improve, StaircaseInputKeepsItsSmallestDihedralAngle) {
-  auto run = [](bool keep) {
+  auto run = [](bool keep, double max_interface_distance) {
     SegmentedMesh m = MakeVoxelPhantom({.n = 12, .jitter = 0.15, .seed = 1});  // as `tetflow example`
     ImproveOptions o;
     o.keep_min_dihedral = keep;
+    o.max_interface_distance = max_interface_distance;
     auto r = Improve(m, o, [](const StepReport&) {});
     EXPECT_TRUE(r.ok()) << r.status();
     EXPECT_EQ(r->final.inverted, 0);
@@ -190,8 +192,8 @@ TEST(Improve, StaircaseInputKeepsItsSmallestDihedralAngle) {
     if (keep) EXPECT_GE(r->final.q_min, r->initial.q_min);
     return std::pair{r->initial.dihedral_min, r->final.dihedral_min};
   };
-  const auto [in, kept] = run(true);
-  const auto [in2, lost] = run(false);
+  const auto [in, kept] = run(true, ImproveOptions().max_interface_distance);
+  const auto [in2, lost] = run(false, 0.6);
   ASSERT_GT(in, 1.0);
   ASSERT_LT(in, 25.0);  // (the floor is capped at 25 deg)
   EXPECT_GE(kept, in - 1e-9);
