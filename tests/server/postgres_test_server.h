@@ -72,6 +72,7 @@ class PostgresTestServer {
       s->as_user_ = "runuser -u postgres -- ";
     }
     ::chmod(s->dir_.c_str(), 0700);
+    s->StartWatchdog();  // from here on, whatever is in the directory
     if (!s->Sh(s->as_user_ + "'" + s->bin_ + "/initdb' -D '" + s->dir_ + "/data' -A trust -U tetflow -E UTF8 "
                "--no-sync --no-instructions",
                "initdb")) {
@@ -89,7 +90,6 @@ class PostgresTestServer {
       return nullptr;
     }
     s->started_ = true;
-    s->StartWatchdog();
     return s;
   }
 
@@ -163,6 +163,11 @@ class PostgresTestServer {
     if (pid == 0) {
       ::setsid();  // outlives a kill of the test's process group
       ::dup2(p[0], 0);
+      // Not the test's stdout and stderr: ctest reads them until every holder has gone.
+      if (const int null = ::open("/dev/null", O_WRONLY); null >= 0) {
+        ::dup2(null, 1);
+        ::dup2(null, 2);
+      }
       ::execl("/bin/sh", "sh", "-c", cleanup.c_str(), static_cast<char*>(nullptr));
       ::_exit(127);
     }
