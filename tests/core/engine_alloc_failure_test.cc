@@ -65,7 +65,7 @@ SegmentedMesh Phantom() {
 }
 
 // Failure points tried per Improve() mode (a run takes ~10 ms, several times that under ASan);
-// TETFLOW_ENGINE_ALLOC_POINTS=N tries N (a large N: every point, ~1-2 minutes).
+// TETFLOW_ENGINE_ALLOC_POINTS=N tries N (a large N: every point, ~10 CPU minutes).
 int64_t ImprovePoints() {
   const char* e = std::getenv("TETFLOW_ENGINE_ALLOC_POINTS");
   if (e != nullptr && std::atoll(e) > 0) return std::atoll(e);
