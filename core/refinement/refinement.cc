@@ -125,7 +125,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
   absl::Status status;
   int64_t attempts = 0;
   // Time spent per kind of evaluation (reported as ms_* counters, for the benchmarks).
-  enum Kind { kFlips, kSplit, kContract, kFace, kCavity, kCommit, kKinds };
+  enum Kind { kFlips, kSplit, kContract, kFace, kCavity, kKinds };
   int64_t ns[kKinds] = {};
   using Clock = std::chrono::steady_clock;
   auto clock_at = Clock::now();
@@ -269,8 +269,8 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     if (done == 0) break;
   }
   counters["attempts"] = attempts;
-  static const char* kKindName[kKinds] = {"ms_flips", "ms_split", "ms_contract", "ms_face", "ms_cavity", "ms_commit"};
-  for (int k = 0; k < kKinds - 1; ++k) counters[kKindName[k]] = ns[k] / 1000000;
+  static const char* kKindName[kKinds] = {"ms_flips", "ms_split", "ms_contract", "ms_face", "ms_cavity"};
+  for (int k = 0; k < kKinds; ++k) counters[kKindName[k]] = ns[k] / 1000000;
   // Vertices made and then removed stay in `iface` / `records` until renumbered.
   m.Compact(mesh, neighbors_out);
   RenumberVertices(mesh, iface, records);
