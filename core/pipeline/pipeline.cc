@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -40,25 +41,39 @@ std::map<int32_t, double> LabelVolumes(const SegmentedMesh& m) {
   return v;
 }
 
-// Aggressive mode's progress: how many tets miss the targets (topology::TargetsMeasure < 1)
-// and the lowest measure.
+// Aggressive mode's progress: how many tets miss the targets (topology::TargetsMeasure < 1),
+// the lowest targets measure, and the lowest min(Q, S) (topology::DihedralScore: default mode's
+// polish measure, which still tells meshes apart where both meet the targets).
 struct TargetsFigure {
   int64_t missing = 0;
   double worst = 1e300;
+  double worst_balanced = 1e300;
 };
 TargetsFigure MeasureTargets(const SegmentedMesh& m) {
   const int64_t n = int64_t(m.tets.size());
   int64_t missing = 0;
-  double worst = 1e300;
-#pragma omp parallel for schedule(static) reduction(+ : missing) reduction(min : worst)
+  double worst = 1e300, balanced = 1e300;
+#pragma omp parallel for schedule(static) reduction(+ : missing) reduction(min : worst, balanced)
   for (int64_t t = 0; t < n; ++t) {
     const Tet& v = m.tets[t];
-    const double x = topology::TargetsMeasure(m.points[v[0]], m.points[v[1]], m.points[v[2]],
-                                              m.points[v[3]], TetQ(m, size_t(t)));
+    const Vec3 &a = m.points[v[0]], &b = m.points[v[1]], &c = m.points[v[2]], &d = m.points[v[3]];
+    const double q = TetQ(m, size_t(t));
+    const double x = topology::TargetsMeasure(a, b, c, d, q);
     missing += x < 1.0;
     worst = std::min(worst, x);
+    balanced = std::min(balanced, q > 0 ? topology::DihedralScore(a, b, c, d, q) : q);
   }
-  return {missing, worst};
+  return {missing, worst, balanced};
+}
+
+// Whether mesh figure `a` is below `b` for aggressive mode: a lower worst targets measure (capped
+// at 1: above it a tet meets every target); where equal, a lower worst min(Q, S); where equal,
+// more tets missing the targets.
+bool BelowForTargets(const TargetsFigure& a, const TargetsFigure& b) {
+  const double ta = std::min(a.worst, 1.0), tb = std::min(b.worst, 1.0);
+  if (ta != tb) return ta < tb;
+  if (a.worst_balanced != b.worst_balanced) return a.worst_balanced < b.worst_balanced;
+  return a.missing > b.missing;
 }
 
 void TriangleFigures(const SegmentedMesh& m, const std::vector<Tri>& tris, StepReport* r) {
@@ -390,7 +405,24 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   // A round that raises neither the worst tet's targets measure (by 1e-3) nor lowers the count
   // of tets missing the targets (by 2 %) ends the rounds: the next would find the same.
   TargetsFigure progress;
-  if (aggressive) progress = MeasureTargets(mesh);
+  // The mesh the default rounds left, kept so that aggressive mode never ends below it: where it
+  // already met the targets, the rounds' measure (which counts anything above them as met) may
+  // trade its angles for others that just meet them.
+  struct DefaultRoundsMesh {
+    SegmentedMesh mesh;
+    InterfaceStructure iface;
+    TetNeighbors neighbors;
+    std::vector<VertexClass> input_class;
+    std::vector<int32_t> orig_patch, orig_curve, hint;
+    QualityStats stats;
+  };
+  std::optional<DefaultRoundsMesh> default_rounds;
+  TargetsFigure default_figure;
+  if (aggressive && options.aggressive_rounds > 0) {
+    progress = default_figure = MeasureTargets(mesh);
+    default_rounds = DefaultRoundsMesh{mesh,           ctx.iface,      neighbors, input_class,
+                                       ctx.orig_patch, ctx.orig_curve, ctx.hint,  stats};
+  }
   for (int r = 1; aggressive && ok && r <= options.aggressive_rounds && !ctx.cancelled(); ++r) {
     const int it = ++result.iterations;
     const auto t0 = Clock::now();
@@ -464,6 +496,23 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     progress = now;
     if (!gained) break;
   }
+  // Back to the default rounds' mesh when the aggressive rounds left a mesh below it.
+  bool reverted = false;
+  if (default_rounds && ok && !ctx.cancelled()) {
+    if (BelowForTargets(MeasureTargets(mesh), default_figure)) {
+      mesh = std::move(default_rounds->mesh);
+      neighbors = std::move(default_rounds->neighbors);
+      input_class = std::move(default_rounds->input_class);
+      ctx.iface = std::move(default_rounds->iface);
+      ctx.orig_patch = std::move(default_rounds->orig_patch);
+      ctx.orig_curve = std::move(default_rounds->orig_curve);
+      ctx.hint = std::move(default_rounds->hint);
+      stats = default_rounds->stats;
+      if (!ctx.Refresh()) return absl::CancelledError("Improve: cancelled; the mesh is valid but partly improved");
+      reverted = true;
+    }
+    default_rounds.reset();
+  }
   // Polish: the worst tets left after the topology step, judged by what users judge (the smallest
   // and largest dihedral angles as well as Q): the max-min step with the q+dihedral measure, only
   // on the vertices of tets scoring below polish_target (on poly52_medium about 1 s). Not with the
@@ -475,7 +524,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     po.objective = "worst";
     po.measure = "q+dihedral";
     po.target_quality = options.polish_target;
-    if (aggressive) {  // the targets of aggressive mode, as the refinement ranks them
+    if (aggressive && !reverted) {  // the targets of aggressive mode, as the refinement ranks them
       po.measure = "targets";
       po.target_quality = options.aggressive_threshold;
     }
@@ -512,6 +561,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       diag.counters[absl::StrCat("worst50_with_", on_iface, "_interface_vertices")]++;
     }
   }
+  if (aggressive) diag.counters["aggressive_rounds_reverted"] = reverted;
   // (Only while the numbering is the input's.)
   if (input_points.size() == mesh.points.size())
     diag.max_displacement = MaxDisplacement(input_points, mesh.points);

@@ -15,6 +15,7 @@
 #include "core/pipeline/options.h"
 #include "core/pipeline/pipeline.h"
 #include "core/quality/tet_quality.h"
+#include "core/topology/flip_measure.h"
 #include "support/test_support.h"
 
 namespace tetflow {
@@ -370,6 +371,68 @@ TEST(Improve, SurfaceOnlyMeshReportsTriangleAngles) {
   EXPECT_EQ(reports.back().triangle_angle_histogram.size(), 180u);
   EXPECT_GT(reports.back().triangle_q_min, reports.front().triangle_q_min);
   EXPECT_GT(reports.back().triangle_angle_min, 0);
+}
+
+// The worst tet's aggressive-mode targets measure (capped at 1, where a tet meets them all),
+// then the worst min(Q, S) (default mode's polish measure): how aggressive mode ranks meshes.
+std::pair<double, double> TargetsRank(const SegmentedMesh& m) {
+  double t_worst = 1e300, b_worst = 1e300;
+  for (size_t t = 0; t < m.tets.size(); ++t) {
+    const Tet& v = m.tets[t];
+    const Vec3 &a = m.points[v[0]], &b = m.points[v[1]], &c = m.points[v[2]], &d = m.points[v[3]];
+    const double q = TetQ(m, t);
+    t_worst = std::min(t_worst, topology::TargetsMeasure(a, b, c, d, q));
+    b_worst = std::min(b_worst, topology::DihedralScore(a, b, c, d, q));
+  }
+  return {std::min(t_worst, 1.0), b_worst};
+}
+
+TEST(Improve, AggressiveModeNeverEndsBelowDefaultMode) {
+  // Jittered phantoms. The first one default mode already takes past the targets (Q 0.3,
+  // 25..140 deg); the aggressive rounds' measure counts anything above them as met and trades
+  // angles (25.50..133.53 deg, Q 0.417 against default mode's 25.17..127.66, Q 0.455), so the
+  // pipeline goes back to the default rounds' mesh. On the second (two rounds, no dihedral
+  // floor) the rounds gain (28.6..131.3 deg against 21.8..138.1) and are kept.
+  struct Case {
+    int n;
+    double jitter;
+    bool floor;
+    int rounds;
+    bool reverts;
+  };
+  for (const Case& k : {Case{8, 0.3, true, 0, true}, Case{6, 0.3, false, 2, false}}) {
+    PhantomOptions po;
+    po.n = k.n;
+    po.jitter = k.jitter;
+    const SegmentedMesh input = MakeVoxelPhantom(po);
+    SegmentedMesh def = input, agg = input;
+    ImproveOptions o;
+    o.threads = 2;
+    o.keep_min_dihedral = k.floor;
+    if (k.rounds > 0) o.outer_iterations = k.rounds;
+    auto rd = Improve(def, o);
+    ASSERT_TRUE(rd.ok()) << rd.status();
+    o.mode = "aggressive";
+    int64_t reverted = -1;
+    auto ra = Improve(agg, o, [&](const StepReport& r) {
+      if (r.step == "final") reverted = r.counters.at("aggressive_rounds_reverted");
+    });
+    ASSERT_TRUE(ra.ok()) << ra.status();
+    std::printf("jitter %.2f: default %.2f..%.2f Q %.3f; aggressive %.2f..%.2f Q %.3f, %zu of %zu vertices, reverted %lld\n",
+                k.jitter, rd->final.dihedral_min, rd->final.dihedral_max, rd->final.q_min,
+                ra->final.dihedral_min, ra->final.dihedral_max, ra->final.q_min, agg.points.size(),
+                input.points.size(), (long long)reverted);
+    EXPECT_EQ(reverted, int64_t(k.reverts)) << "jitter " << k.jitter;
+    const auto [td, bd] = TargetsRank(def);
+    const auto [ta, ba] = TargetsRank(agg);
+    EXPECT_TRUE(ta > td || (ta == td && ba >= bd))
+        << "jitter " << k.jitter << ": aggressive " << ta << "/" << ba << ", default " << td << "/" << bd;
+    if (reverted) {
+      EXPECT_EQ(agg.points.size(), input.points.size());
+      EXPECT_EQ(agg.points, def.points);  // staircase input: the same default rounds and polish
+      EXPECT_EQ(agg.tets, def.tets);
+    }
+  }
 }
 
 TEST(Options, EveryOptionHasDocRangeAndRoundTrips) {
