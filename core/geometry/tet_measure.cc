@@ -36,19 +36,24 @@ bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6], bool target
     N2[k] = N[k].squaredNorm();
     if (!(N2[k] > 0)) return false;
   }
+  double len[4];  // |N_k|
+  if (targets)
+    for (int k = 0; k < 4; ++k) len[k] = std::sqrt(N2[k]);
   for (int e = 0; e < 6; ++e) {
     const int a = kTetEdges[e][0], b = kTetEdges[e][1];
     int c = -1, d = -1;
     for (int m = 0; m < 4; ++m)
       if (m != a && m != b) (c < 0 ? c : d) = m;
-    // Edge (a, b) lies on the faces opposite c and d: theta = pi - angle(N_c, N_d).
-    const double theta = std::atan2(N[c].cross(N[d]).norm(), -N[c].dot(N[d]));
+    // Edge (a, b) lies on the faces opposite c and d: theta = pi - angle(N_c, N_d), so
+    // |N_c x N_d| = |N_c| |N_d| sin(theta) and -N_c . N_d = |N_c| |N_d| cos(theta).
+    const double y = N[c].cross(N[d]).norm(), x = -N[c].dot(N[d]);
     double slope;  // ds/dtheta
     double norm = kRegularDihedralSine;  // (divided by, as the default measure always was)
-    if (targets) {
-      norm = theta <= M_PI / 2 ? kTargetsSinMin : kTargetsSinMax;
-      s[e] = std::sin(theta) / norm, slope = std::cos(theta);
-    } else if (theta <= M_PI / 2) {
+    if (targets) {  // sin and cos straight from the normals: no trigonometry in the hot measure
+      const double r = len[c] * len[d];
+      norm = x >= 0 ? kTargetsSinMin : kTargetsSinMax;
+      s[e] = y / r / norm, slope = x / r;
+    } else if (const double theta = std::atan2(y, x); theta <= M_PI / 2) {
       s[e] = std::sin(theta) / norm, slope = std::cos(theta);
     } else {
       const double phi = M_PI / 2 + (theta - M_PI / 2) * kObtuseWarp;

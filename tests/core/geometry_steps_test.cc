@@ -6,6 +6,8 @@
 
 #include "core/geometry/move_guard.h"
 #include "core/geometry/steps.h"
+#include "core/geometry/tet_measure.h"
+#include "core/topology/flip_measure.h"
 #include "core/mesh/orientation.h"
 #include "core/quality/tet_quality.h"
 #include "support/test_support.h"
@@ -223,11 +225,21 @@ TEST(TetMeasure, RegularScoresOneAndGradientsMatchFiniteDifferences) {
   // Gradients with respect to every vertex of a random positive tet, against central differences.
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> u(-0.3, 0.3);
+  int below_cap = 0;  // tets whose targets measure is not the cap
   for (int trial = 0; trial < 20; ++trial) {
     std::vector<Vec3> p = {r.points[rt[0]], r.points[rt[1]], r.points[rt[2]], r.points[rt[3]]};
     for (Vec3& x : p) x += Vec3(u(rng), u(rng), u(rng));
     if (SignedVolume(p[0], p[1], p[2], p[3]) <= 0) continue;
-    for (TetMeasure m : {TetMeasure::kQ, TetMeasure::kDihedral})
+    // The targets measure (sines and cosines taken from the face normals) is the flips' one
+    // wherever the latter's cap for a tet without an obtuse angle, 1 / sin(140 deg), is not hit.
+    {
+      const Vec3* q[4] = {&p[0], &p[1], &p[2], &p[3]};
+      const double cap = 1 / topology::kSinTargetMax;
+      const double t = topology::TargetsMeasure(p[0], p[1], p[2], p[3], LiuJoeQ(p[0], p[1], p[2], p[3]));
+      EXPECT_NEAR(std::min(MeasureTet(TetMeasure::kTargets, q), cap), t, 1e-12);
+      below_cap += t < cap;
+    }
+    for (TetMeasure m : {TetMeasure::kQ, TetMeasure::kDihedral, TetMeasure::kTargets})
       for (int i = 0; i < 4; ++i) {
         const Vec3* q[4] = {&p[0], &p[1], &p[2], &p[3]};
         Vec3 g;
@@ -243,6 +255,7 @@ TEST(TetMeasure, RegularScoresOneAndGradientsMatchFiniteDifferences) {
         }
       }
   }
+  EXPECT_GE(below_cap, 5);
 }
 
 TEST(MoveGuard, EveryVertexStaysInItsClass) {
