@@ -562,6 +562,18 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
   }
   if (aggressive) diag.counters["aggressive_rounds_reverted"] = reverted;
+  // Vertices no step may move: corners, and vertices whose class a topology or refinement step
+  // changed (fixed from then on).
+  if (!surface_only) {
+    int64_t fixed = 0, demoted = 0;
+    for (size_t v = 0; v < ctx.iface.vertex_class.size(); ++v)
+      if (ctx.iface.vertex_class[v] == VertexClass::kFixed) {
+        ++fixed;
+        demoted += input_class[v] != VertexClass::kFixed;
+      }
+    diag.counters["fixed_vertices"] = fixed;
+    diag.counters["fixed_vertices_by_steps"] = demoted;
+  }
   // (Only while the numbering is the input's.)
   if (input_points.size() == mesh.points.size())
     diag.max_displacement = MaxDisplacement(input_points, mesh.points);
