@@ -111,10 +111,13 @@ double MaxMinVertexPosition(const std::vector<Vec3>& points, int32_t v, const Te
   // First over the tets within kActive of the worst at the start only (the others, most of a
   // star, rarely matter: the search moves v by a fraction of its edges); when one of the others
   // ends below the minimum found, the search is redone over all.
-  const double f_start = eval(start, -3.0, nullptr);
+  // (f_start is what eval(start, -3.0, nullptr) gives, from the same per-tet values.)
   std::vector<double> q_start(n);
-  for (int i = 0; i < n; ++i)
+  double f_start = 2.0;
+  for (int i = 0; i < n; ++i) {
     q_start[i] = TetFlipMeasure(measure, start, abc[3 * i], abc[3 * i + 1], abc[3 * i + 2]);
+    if (q_start[i] < f_start) f_start = q_start[i];
+  }
   std::stable_partition(order.begin(), order.end(),
                         [&](int i) { return q_start[i] < f_start + kActive; });
   na = 0;
