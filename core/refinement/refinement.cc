@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <chrono>
 
+#include <sys/resource.h>
+
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/refinement/vertex_operation.h"
@@ -23,6 +25,13 @@ using topology::MutableMesh;
 // An operation must raise the bad tet's measure by this much (measure units), so that it
 // never trades the tet for an equally bad one.
 constexpr double kMargin = 1e-4;
+
+int64_t ThreadCpuMicros() {
+  rusage u{};
+  if (getrusage(RUSAGE_THREAD, &u) != 0) return 0;
+  return int64_t(u.ru_utime.tv_sec + u.ru_stime.tv_sec) * 1000000 + u.ru_utime.tv_usec +
+         u.ru_stime.tv_usec;
+}
 
 // Drops the vertices no tet uses (removed by contractions), keeping the order of the others.
 void RenumberVertices(SegmentedMesh& mesh, InterfaceStructure& iface, VertexRecords& rec) {
@@ -134,6 +143,9 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     ns[k] += std::chrono::duration_cast<std::chrono::nanoseconds>(now - clock_at).count();
     clock_at = now;
   };
+  // The sweeps' CPU time (they run on this thread alone): a figure that a busy machine does
+  // not inflate the way it does the wall-clock ms_* ones.
+  const int64_t cpu0 = ThreadCpuMicros();
   for (int pass = 1; pass <= options.passes && status.ok(); ++pass) {
     counters["passes"] = pass;
     order.clear();
@@ -268,6 +280,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     }
     if (done == 0) break;
   }
+  counters["cpu_ms_sweeps"] = (ThreadCpuMicros() - cpu0) / 1000;
   counters["attempts"] = attempts;
   static const char* kKindName[kKinds] = {"ms_flips", "ms_split", "ms_contract", "ms_face", "ms_cavity"};
   for (int k = 0; k < kKinds; ++k) counters[kKindName[k]] = ns[k] / 1000000;
