@@ -156,8 +156,11 @@ bool CheckVolumeBudget(const FlipContext& ctx, Candidate* c) {
   for (int i = 0; i < c->n_new; ++i)
     if (!add(c->new_labels[i], vol(c->new_tets[i]))) return false;
   if (ctx.budget == nullptr) return true;
-  for (int i = 0; i < c->n_vol; ++i)
-    if (!ctx.budget->Allows(c->vol_label[i], c->vol_delta[i])) return false;
+  for (int i = 0; i < c->n_vol; ++i) {
+    const bool allowed = ctx.budget->Allows(c->vol_label[i], c->vol_delta[i]);
+    if (ctx.budget_log) ctx.budget_log->push_back({c->vol_label[i], c->vol_delta[i], allowed});
+    if (!allowed) return false;
+  }
   return true;
 }
 

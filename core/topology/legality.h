@@ -88,6 +88,14 @@ struct FlipContext {
   // angle of its tets smaller than min(the old tets' smallest, the floor).
   double dihedral_floor_cos = 2;
   const VolumeBudget* budget = nullptr;
+  // If given, every question asked of the budget and its answer is appended here (the sweep's
+  // parallel evaluation checks at commit time that the budget would still answer the same).
+  struct BudgetQuery {
+    int32_t label;
+    double delta;
+    bool allowed;
+  };
+  std::vector<BudgetQuery>* budget_log = nullptr;
 
   bool is_curve_edge(int32_t a, int32_t b) const {
     return iface != nullptr && iface->is_curve_edge(a, b);

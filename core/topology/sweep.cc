@@ -1,11 +1,14 @@
 #include "core/topology/sweep.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "core/parallel/first_exception.h"
 #include "core/quality/dihedral_floor.h"
 #include "core/topology/edge_ring.h"
 #include "core/topology/flip_and_smooth.h"
@@ -87,6 +90,41 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best,
 
 namespace {
 
+// Bad tets evaluated together on a frozen mesh: large enough to share among threads, small
+// enough that few of them are invalidated by the operations applied before their turn.
+constexpr int kEvalBlock = 256;
+
+// One bad tet's evaluation on the mesh as it was at its block's start (BestOperation's result)
+// and what it depended on besides: the stamps of its vertices and of the apexes of its face
+// neighbours, and the budget's answers.
+struct Evaluation {
+  bool done = false;
+  Candidate best;
+  std::vector<FlipContext::BudgetQuery> budget;
+};
+
+// Whether `e`, made when the operation count was `at`, is what BestOperation(t) would give now.
+// Every operation an evaluation of t considers removes a face or an edge of t, and every tet it
+// reads contains a vertex of t or (multi-face removal: the far half of the sandwich) the apex of
+// the neighbour across one of t's faces; an applied operation stamps every vertex of the tets it
+// removed and a vertex move every vertex of its star, so if none of these vertices was stamped
+// after `at`, every tet read is as it was. The volume budget is the one other input.
+bool StillValid(const MutableMesh& m, int32_t t, const Evaluation& e, int64_t at,
+                const std::vector<int64_t>& vertex_stamp, const VolumeBudget& budget) {
+  const Tet& v = m.tet(t);
+  for (int i = 0; i < 4; ++i)
+    if (vertex_stamp[v[i]] > at) return false;
+  for (int f = 0; f < 4; ++f) {
+    const int32_t u = m.neighbor(t, f);
+    if (u == kNoTet) continue;
+    for (int32_t w : m.tet(u))
+      if (vertex_stamp[w] > at) return false;
+  }
+  for (const auto& q : e.budget)
+    if (budget.Allows(q.label, q.delta) != q.allowed) return false;
+  return true;
+}
+
 // A composite must raise the bad tet's measure by this much (measure units).
 constexpr double kCompositeMargin = 1e-4;
 
@@ -122,7 +160,7 @@ absl::Status ApplySmoothed(MutableMesh& m, const SmoothedCandidate& sc, int64_t 
 
 absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
                        const SweepOptions& options, const std::function<bool()>& cancelled,
-                       std::map<std::string, int64_t>& counters) {
+                       std::map<std::string, int64_t>& counters, std::vector<char>* touched) {
   ctx.mesh = &m;
   ctx.budget = &budget;
   int64_t attempts = 0, skipped = 0;
@@ -147,6 +185,9 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<Candidate> all;
   std::vector<int32_t> star;
   SmoothedCandidate smoothed;
+  const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
+  std::vector<Evaluation> evals(kEvalBlock);
+  int64_t reused = 0, redone = 0;
   // Composites (costly) only once the single operations have done what they can: after the
   // plain passes end (nothing done, or the pass limit), up to `passes` more passes with them.
   const bool with_composites = options.flip_and_smooth_threshold > 0;
@@ -165,60 +206,97 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
       std::sort(order.begin(), order.end(), [&](int32_t x, int32_t y) {
         return m.quality(x) < m.quality(y) || (m.quality(x) == m.quality(y) && x < y);
       });
-    for (int32_t t : order) {
-      if (!m.alive(t) || !(m.quality(t) < options.quality_threshold)) continue;
+    // Whether t is evaluated now, or skipped: dead, no longer bad, or evaluated in vain and
+    // nothing changed at its vertices since.
+    auto skip = [&](int32_t t) {
+      if (!m.alive(t) || !(m.quality(t) < options.quality_threshold)) return 1;
       if (tried_at[t] >= 0) {
         const Tet& v = m.tet(t);
         if (vertex_stamp[v[0]] <= tried_at[t] && vertex_stamp[v[1]] <= tried_at[t] &&
-            vertex_stamp[v[2]] <= tried_at[t] && vertex_stamp[v[3]] <= tried_at[t]) {
-          ++skipped;
+            vertex_stamp[v[2]] <= tried_at[t] && vertex_stamp[v[3]] <= tried_at[t])
+          return 2;
+      }
+      return 0;
+    };
+    for (size_t b0 = 0; b0 < order.size(); b0 += kEvalBlock) {
+      const size_t b1 = std::min(order.size(), b0 + kEvalBlock);
+      const int64_t block_ops = ops;
+      {
+        FirstException ex;  // the budget logs allocate
+#pragma omp parallel for schedule(dynamic, 4) num_threads(threads)
+        for (size_t i = b0; i < b1; ++i) ex.Run([&] {
+          Evaluation& e = evals[i - b0];
+          e.done = false;
+          if (skip(order[i]) != 0) return;
+          e.budget.clear();
+          FlipContext c = ctx;
+          c.budget_log = &e.budget;
+          BestOperation(c, order[i], &e.best);
+          e.done = true;
+        });
+        ex.RethrowIfAny();
+      }
+      for (size_t i = b0; i < b1; ++i) {
+        const int32_t t = order[i];
+        if (const int k = skip(t); k != 0) {
+          skipped += k == 2;
           continue;
         }
-      }
-      // (Every 16 bad tets once composites are tried: each may cost some ms.)
-      if ((attempts++ & (composite_phase ? 15 : 63)) == 0 && cancelled && cancelled()) {
-        counters["attempts"] += attempts;
-        counters["skipped"] += skipped;
-        return absl::CancelledError(
-            absl::StrFormat("topology: cancelled in pass %d at tet slot %d", pass, t));
-      }
-      const bool composite = composite_phase && m.quality(t) < options.flip_and_smooth_threshold;
-      BestOperation(ctx, t, &best, composite ? &all : nullptr);
-      if (best.op == Op::kNone || !(best.min_q > m.quality(t))) {
-        // No single operation lifts t: an operation followed by moving one of its interior
-        // vertices may (flip_and_smooth.h); it must beat t by a margin, so that it never
-        // trades the tet for an equally bad one.
-        smoothed.min_q = kRefused;  // (trials accumulate)
-        bool found = false;
-        if (composite) found = BestFlipAndSmooth(ctx, all, m.quality(t) + kCompositeMargin, &smoothed);
-        if (!found) {
-          tried_at[t] = ops;
+        // (Every 16 bad tets once composites are tried: each may cost some ms.)
+        if ((attempts++ & (composite_phase ? 15 : 63)) == 0 && cancelled && cancelled()) {
+          counters["attempts"] += attempts;
+          counters["skipped"] += skipped;
+          return absl::CancelledError(
+              absl::StrFormat("topology: cancelled in pass %d at tet slot %d", pass, t));
+        }
+        const bool composite = composite_phase && m.quality(t) < options.flip_and_smooth_threshold;
+        const Evaluation& e = evals[i - b0];
+        if (e.done && StillValid(m, t, e, block_ops, vertex_stamp, budget)) {
+          best = e.best;
+          ++reused;
+        } else {
+          BestOperation(ctx, t, &best);
+          ++redone;
+        }
+        const bool lifts = best.op != Op::kNone && best.min_q > m.quality(t);
+        // The composites need every candidate (the same evaluation, with the list kept).
+        if (composite && !lifts) BestOperation(ctx, t, &best, &all);
+        if (!lifts) {
+          // No single operation lifts t: an operation followed by moving one of its interior
+          // vertices may (flip_and_smooth.h); it must beat t by a margin, so that it never
+          // trades the tet for an equally bad one.
+          smoothed.min_q = kRefused;  // (trials accumulate)
+          bool found = false;
+          if (composite) found = BestFlipAndSmooth(ctx, all, m.quality(t) + kCompositeMargin, &smoothed);
+          if (!found) {
+            tried_at[t] = ops;
+            continue;
+          }
+          absl::Status s = ApplySmoothed(m, smoothed, ++ops, vertex_stamp, tried_at, star);
+          if (!s.ok())
+            return absl::InternalError(absl::StrFormat("topology: %s+smooth at tet slot %d in pass %d: %s",
+                                                       OpName(smoothed.op.op), t, pass, s.message()));
+          for (int i = 0; i < smoothed.op.n_vol; ++i)
+            budget.Apply(smoothed.op.vol_label[i], smoothed.op.vol_delta[i]);
+          ++counters[absl::StrCat(OpName(smoothed.op.op), "+smooth")];
+          ++done;
           continue;
         }
-        absl::Status s = ApplySmoothed(m, smoothed, ++ops, vertex_stamp, tried_at, star);
+        ++ops;
+        for (int i = 0; i < best.n_old; ++i)
+          for (int32_t v : m.tet(best.old_tets[i])) vertex_stamp[v] = ops;
+        absl::Status s = m.Replace(best.old_tets.data(), best.n_old, best.new_tets.data(),
+                                   best.new_labels.data(), best.n_new, slots.data(),
+                                   best.uncovered_become_exterior);
         if (!s.ok())
-          return absl::InternalError(absl::StrFormat("topology: %s+smooth at tet slot %d in pass %d: %s",
-                                                     OpName(smoothed.op.op), t, pass, s.message()));
-        for (int i = 0; i < smoothed.op.n_vol; ++i)
-          budget.Apply(smoothed.op.vol_label[i], smoothed.op.vol_delta[i]);
-        ++counters[absl::StrCat(OpName(smoothed.op.op), "+smooth")];
+          return absl::InternalError(absl::StrFormat("topology: %s at tet slot %d in pass %d: %s",
+                                                     OpName(best.op), t, pass, s.message()));
+        if (static_cast<size_t>(m.num_slots()) > tried_at.size()) tried_at.resize(m.num_slots(), -1);
+        for (int i = 0; i < best.n_new; ++i) tried_at[slots[i]] = -1;
+        for (int i = 0; i < best.n_vol; ++i) budget.Apply(best.vol_label[i], best.vol_delta[i]);
+        ++counters[OpName(best.op)];
         ++done;
-        continue;
       }
-      ++ops;
-      for (int i = 0; i < best.n_old; ++i)
-        for (int32_t v : m.tet(best.old_tets[i])) vertex_stamp[v] = ops;
-      absl::Status s = m.Replace(best.old_tets.data(), best.n_old, best.new_tets.data(),
-                                 best.new_labels.data(), best.n_new, slots.data(),
-                                 best.uncovered_become_exterior);
-      if (!s.ok())
-        return absl::InternalError(absl::StrFormat("topology: %s at tet slot %d in pass %d: %s",
-                                                   OpName(best.op), t, pass, s.message()));
-      if (static_cast<size_t>(m.num_slots()) > tried_at.size()) tried_at.resize(m.num_slots(), -1);
-      for (int i = 0; i < best.n_new; ++i) tried_at[slots[i]] = -1;
-      for (int i = 0; i < best.n_vol; ++i) budget.Apply(best.vol_label[i], best.vol_delta[i]);
-      ++counters[OpName(best.op)];
-      ++done;
     }
     counters["passes"] = pass;
     const bool plain_over = !composite_phase && (done == 0 || pass >= options.passes);
@@ -232,6 +310,12 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   counters["attempts"] += attempts;
   counters["skipped"] += skipped;
   counters["smooth_trials"] += smoothed.trials;
+  if (touched) {
+    touched->assign(vertex_stamp.size(), 0);
+    for (size_t v = 0; v < vertex_stamp.size(); ++v) (*touched)[v] = vertex_stamp[v] > 0;
+  }
+  counters["evaluations_reused"] += reused;
+  counters["evaluations_redone"] += redone;
   return absl::OkStatus();
 }
 

@@ -3,8 +3,10 @@
 // edges and apply the one whose worst new tet is best, if that beats the tet's Q. Repeated
 // until a pass changes nothing or the pass limit; then, with composites on, up to as many
 // passes again where a bad tet that no single operation lifts may get a composite
-// (flip_and_smooth.h). Sequential and in a fixed order, hence deterministic whatever the
-// thread count.
+// (flip_and_smooth.h). The bad tets of a pass are evaluated in blocks, in parallel, on the mesh
+// as it is at the block's start; then, in order and by one thread, each tet's evaluation is used
+// if nothing it read has changed since, or redone, and its operation applied. That is what a
+// sequential sweep does, and the result does not depend on the thread count.
 #pragma once
 
 #include <cstdint>
@@ -28,6 +30,9 @@ struct SweepOptions {
   // Composite operations (flip_and_smooth.h) for bad tets below this measure that no single
   // operation improves, after the plain passes; needs MutableMesh::EnableVertexMoves. 0: off.
   double flip_and_smooth_threshold = 0;
+  // Threads for evaluating the bad tets (0: all); the operations are applied by one, in order,
+  // so the result does not depend on it.
+  int threads = 0;
 };
 
 // The legality and ranking settings of `options` for operations on `m` (mesh, interface; the
@@ -41,10 +46,12 @@ void BestOperation(const FlipContext& ctx, int32_t t, Candidate* c,
                    std::vector<Candidate>* all = nullptr);
 
 // Runs the sweeps on `m`. Counters: one per operation name, "attempts" (bad tets examined),
-// "passes". `cancelled` is polled every few hundred bad tets; on cancellation the mesh is
+// "passes". `touched`, if given, receives per vertex 1 when an operation's cavity had it or it
+// moved (its star changed), after a run that was not cancelled. `cancelled` is polled every few hundred bad tets; on cancellation the mesh is
 // consistent and CancelledError is returned.
 absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
                        const SweepOptions& options, const std::function<bool()>& cancelled,
-                       std::map<std::string, int64_t>& counters);
+                       std::map<std::string, int64_t>& counters,
+                       std::vector<char>* touched = nullptr);
 
 }  // namespace tetflow::topology

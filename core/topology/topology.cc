@@ -77,7 +77,9 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   so.passes = options.passes;
   so.worst_first = options.worst_first;
   so.flip_and_smooth_threshold = options.flip_and_smooth_threshold;
-  absl::Status s = topology::RunSweeps(m, ctx, budget, so, cancelled, report.counters);
+  so.threads = options.threads;
+  absl::Status s = topology::RunSweeps(m, ctx, budget, so, cancelled, report.counters,
+                                       &report.touched_vertices);
   report.counters["ms_sweeps"] = ms(t0);
   t0 = Clock::now();
   // Whatever happened, the mesh written back is valid: every applied flip was complete.

@@ -6,6 +6,7 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "absl/status/statusor.h"
 #include "core/interfaces/interface_structure.h"
@@ -70,6 +71,8 @@ struct TopologyReport {
   std::map<std::string, int64_t> counters;
   // Net volume change per label (new - input), from the operations that moved an interface.
   std::map<int32_t, double> volume_change;
+  // Per vertex, 1 when its star changed (an operation's cavity had it, or it moved).
+  std::vector<char> touched_vertices;
 };
 
 // Improves `mesh` in place: tets are replaced, labels kept per region, the vertex count

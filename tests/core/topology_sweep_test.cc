@@ -2,7 +2,11 @@
 // shared corpus is present, a real TetGen mesh. Every invariant is checked independently
 // (CompareTopology), the worst quality improves, the result is deterministic, cancellation
 // leaves a valid mesh, bad input is refused with a message.
+#include <algorithm>
 #include <cmath>
+#include <map>
+#include <string>
+#include <vector>
 #include <cstdio>
 #include <random>
 
@@ -127,6 +131,63 @@ TEST(TopologySweep, DeterministicWhateverTheThreadCount) {
   EXPECT_EQ(a.tets, b.tets);
   EXPECT_EQ(a.labels, b.labels);
   EXPECT_NE(a.tets, PerturbedGrid(0.3, 5).tets) << "nothing was flipped: the test shows nothing";
+}
+
+// The bad tets are evaluated in parallel blocks and an evaluation is reused only when nothing it
+// read has changed: with 1, 2 and 3 threads the same operations are applied, and both reused and
+// redone evaluations occur (else the test would not exercise the check).
+TEST(TopologySweep, ParallelEvaluationReusedOnlyWhereValid) {
+  const SegmentedMesh input = PerturbedGrid(0.35, 9);
+  const InterfaceStructure iface = Iface(input);
+  std::vector<SegmentedMesh> out;
+  std::vector<std::map<std::string, int64_t>> counters;
+  for (int threads : {1, 2, 3}) {
+    SegmentedMesh m = input;
+    TopologyOptions o;
+    o.threads = threads;
+    auto r = ImproveTopology(m, iface, o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    out.push_back(m);
+    for (const char* k : {"ms_build", "ms_sweeps", "ms_compact"}) r->counters.erase(k);  // times
+    counters.push_back(r->counters);
+  }
+  for (size_t k = 1; k < out.size(); ++k) {
+    EXPECT_EQ(out[k].tets, out[0].tets) << k + 1 << " threads";
+    EXPECT_EQ(out[k].points, out[0].points) << k + 1 << " threads";
+    EXPECT_EQ(counters[k], counters[0]) << k + 1 << " threads";
+  }
+  EXPECT_GT(counters[0].at("evaluations_reused"), 0);
+  EXPECT_GT(counters[0].at("evaluations_redone"), 0);
+}
+
+// touched_vertices marks every vertex whose star changed (the pipeline keeps the interior step's
+// settled vertices elsewhere): a vertex whose set of tets differs, or that moved, is marked.
+TEST(TopologySweep, TouchedVerticesCoverEveryChangedStar) {
+  SegmentedMesh m = PerturbedGrid(0.35, 9);
+  const SegmentedMesh before = m;
+  const InterfaceStructure iface = Iface(m);
+  auto r = ImproveTopology(m, iface, TopologyOptions{});
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->touched_vertices.size(), m.points.size());
+  auto stars = [](const SegmentedMesh& mesh) {
+    std::vector<std::vector<Tet>> s(mesh.points.size());
+    for (Tet t : mesh.tets) {
+      std::sort(t.begin(), t.end());
+      for (int32_t v : t) s[v].push_back(t);
+    }
+    for (auto& x : s) std::sort(x.begin(), x.end());
+    return s;
+  };
+  const auto s0 = stars(before), s1 = stars(m);
+  int64_t changed = 0, marked = 0;
+  for (size_t v = 0; v < m.points.size(); ++v) {
+    const bool c = s0[v] != s1[v] || before.points[v] != m.points[v];
+    changed += c;
+    marked += r->touched_vertices[v] != 0;
+    if (c) EXPECT_TRUE(r->touched_vertices[v]) << "vertex " << v << "'s star changed unmarked";
+  }
+  EXPECT_GT(changed, 0) << "nothing was flipped: the test shows nothing";
+  std::printf("stars changed %lld, vertices marked %lld\n", (long long)changed, (long long)marked);
 }
 
 TEST(TopologySweep, CancelledLeavesAValidMesh) {
