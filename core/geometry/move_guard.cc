@@ -314,11 +314,15 @@ bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, 
 
 std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& m) {
   std::map<int32_t, double> v;
+  // Labels come in runs: the entry is looked up once per run (a map's node stays put).
+  double* sum = nullptr;
+  int32_t label = 0;
   for (size_t t = 0; t < m.tets.size(); ++t) {
     const Tet& tv = m.tets[t];
-    v[m.labels[t]] += (m.points[tv[1]] - m.points[tv[0]])
-                          .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
-                      6.0;
+    if (sum == nullptr || m.labels[t] != label) label = m.labels[t], sum = &v[label];
+    *sum += (m.points[tv[1]] - m.points[tv[0]])
+                .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
+            6.0;
   }
   return v;
 }

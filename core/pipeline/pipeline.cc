@@ -36,8 +36,13 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
 
 std::map<int32_t, double> LabelVolumes(const SegmentedMesh& m) {
   std::map<int32_t, double> v;
-  // Fixed-order serial sum: deterministic.
-  for (size_t t = 0; t < m.tets.size(); ++t) v[m.labels[t]] += TetVolume(m, t);
+  // Fixed-order serial sum: deterministic. Labels come in runs: one map look-up per run.
+  double* sum = nullptr;
+  int32_t label = 0;
+  for (size_t t = 0; t < m.tets.size(); ++t) {
+    if (sum == nullptr || m.labels[t] != label) label = m.labels[t], sum = &v[label];
+    *sum += TetVolume(m, t);
+  }
   return v;
 }
 
@@ -212,18 +217,31 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   const std::map<int32_t, double> input_volume = LabelVolumes(mesh);
   const std::vector<Vec3> input_points = mesh.points;
 
+  // Each vertex's distance is kept with the position it was measured at: a step moves few
+  // vertices, and the projection onto the input is the dear part of a report. Cleared where the
+  // vertices' records change (aggressive mode's refinement).
+  std::vector<double> distance_of;
+  std::vector<Vec3> distance_at;
   auto interface_distance = [&]() {
-    double worst = 0;  // a maximum: the same whatever the thread count
     const int64_t n = int64_t(mesh.points.size());
+    if (int64_t(distance_of.size()) != n) {
+      distance_of.assign(n, -1);
+      distance_at.assign(n, Vec3::Zero());
+    }
+    double worst = 0;  // a maximum: the same whatever the thread count
 #pragma omp parallel for schedule(static) num_threads(threads) reduction(max : worst)
     for (int64_t v = 0; v < n; ++v) {
       const VertexClass c = input_class[v];
       if (c != VertexClass::kSurface && c != VertexClass::kCurve) continue;
-      int32_t hint = ctx.hint[v];
-      const Vec3 q = c == VertexClass::kSurface
-                         ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], mesh.points[v], &hint)
-                         : ctx.original.ClosestOnCurve(ctx.orig_curve[v], mesh.points[v], &hint);
-      worst = std::max(worst, (q - mesh.points[v]).norm());
+      if (distance_of[v] < 0 || distance_at[v] != mesh.points[v]) {
+        int32_t hint = ctx.hint[v];
+        const Vec3 q = c == VertexClass::kSurface
+                           ? ctx.original.ClosestOnPatch(ctx.orig_patch[v], mesh.points[v], &hint)
+                           : ctx.original.ClosestOnCurve(ctx.orig_curve[v], mesh.points[v], &hint);
+        distance_of[v] = (q - mesh.points[v]).norm();
+        distance_at[v] = mesh.points[v];
+      }
+      worst = std::max(worst, distance_of[v]);
     }
     return worst / ctx.h;
   };
@@ -465,6 +483,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       if (s2->vertex_class[v] != records.cls[v] || work.vertex_class[v] == VertexClass::kFixed)
         s2->vertex_class[v] = VertexClass::kFixed;
     input_class = std::move(records.cls);
+    distance_of.clear();
     ctx.orig_patch = std::move(records.patch);
     ctx.orig_curve = std::move(records.curve);
     ctx.hint = std::move(records.hint);
