@@ -215,6 +215,14 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   // we have not seen. (`check-improve` on the corpus: 6 of 8 files pass with 0.36, 5 with 0.4.)
   ctx.max_distance = 0.36 * options.max_interface_distance * ctx.h;
   const std::map<int32_t, double> input_volume = LabelVolumes(mesh);
+  // The largest relative change of a label's volume against the input, |V - V0| / |V0|.
+  auto max_drift = [&]() {
+    const auto vol = LabelVolumes(mesh);
+    double worst = 0;
+    for (auto [l, v0] : input_volume)
+      if (v0 != 0) worst = std::max(worst, std::abs(vol.at(l) - v0) / std::abs(v0));
+    return worst;
+  };
   const std::vector<Vec3> input_points = mesh.points;
 
   // Each vertex's distance is kept with the position it was measured at: a step moves few
@@ -297,11 +305,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     const std::vector<Vec3> before = mesh.points;
     StepOutcome o = fn();
     if (!surface_only) {
-      const auto vol = LabelVolumes(mesh);
-      double worst = 0;
-      for (auto [l, v0] : input_volume)
-        if (v0 != 0) worst = std::max(worst, std::abs(vol.at(l) - v0) / std::abs(v0));
-      if (worst > 0.9 * options.max_volume_change) {
+      if (max_drift() > 0.9 * options.max_volume_change) {
         mesh.points = before;
         o.counters["reverted_for_volume"] = 1;
         o.max_displacement = 0;
@@ -365,13 +369,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       to.interface_flips = options.interface_flips;
       to.threads = options.threads;
       to.dihedral_floor_cos = ctx.dihedral_floor_cos;
-      double drift = 0;
-      {
-        const auto vol = LabelVolumes(mesh);
-        for (auto [l, v0] : input_volume)
-          if (v0 != 0) drift = std::max(drift, std::abs(vol.at(l) - v0) / std::abs(v0));
-      }
-      to.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - drift);
+      to.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - max_drift());
       // The topology step hands back the face adjacency of the tets it wrote (no rebuild here:
       // on 3 M tets that is seconds per round).
       auto tr = ImproveTopology(mesh, ctx.iface, to, ctx.cancelled, &neighbors);
@@ -463,13 +461,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     ro.flips.edge_removal = options.edge_removal;
     ro.flips.interface_flips = options.interface_flips;
     ro.interface_operations = options.interface_flips;
-    {
-      const auto vol = LabelVolumes(mesh);
-      double drift = 0;
-      for (auto [l, v0] : input_volume)
-        if (v0 != 0) drift = std::max(drift, std::abs(vol.at(l) - v0) / std::abs(v0));
-      ro.flips.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - drift);
-    }
+    ro.flips.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - max_drift());
     InterfaceStructure work = ctx.iface;
     auto rr = RefineMesh(mesh, work, records, near_input, ro, ctx.cancelled, &neighbors);
     if (!rr.ok() && !ctx.cancelled()) return rr.status();
