@@ -316,6 +316,18 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     return !o.cancelled && !ctx.cancelled();
   };
 
+  // Every label's volume back to the input's: surface vertices shifted along the volume gradient,
+  // within the interface bound, each move accepted as `acceptance` says.
+  auto correct_volumes = [&](int iteration, Acceptance acceptance) {
+    return run_step("volume_correction", iteration, [&] {
+      StepOutcome vo;
+      const std::vector<Vec3> before = mesh.points;
+      vo.counters["moves_refused"] = LabelVolumeCorrection(ctx, input_volume, 5, acceptance);
+      vo.max_displacement = MaxDisplacement(before, mesh.points);
+      return vo;
+    });
+  };
+
   InteriorOptions io;
   io.iterations = options.interior_iterations;
   io.objective = options.interior_objective;
@@ -493,14 +505,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     // Every label's volume back to the input's (surface vertices shifted along the volume
     // gradient, within the interface bound): what the interface operations spent is returned,
     // so the next round has the budget again and the result keeps each material's volume.
-    if (ok)
-      ok = run_step("volume_correction", it, [&] {
-        StepOutcome vo;
-        const std::vector<Vec3> before = mesh.points;
-        vo.counters["moves_refused"] = LabelVolumeCorrection(ctx, input_volume, 5);
-        vo.max_displacement = MaxDisplacement(before, mesh.points);
-        return vo;
-      });
+    if (ok) ok = correct_volumes(it, Acceptance::kRelaxed);
     const TargetsFigure now = MeasureTargets(mesh);
     const bool gained = now.worst > progress.worst + 1e-3 ||
                         double(now.missing) < 0.98 * double(progress.missing);
@@ -546,13 +551,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   // the sliding of interface vertices spend the volume budget; the patches are shifted back, and
   // no move may lower the worst tet around it below min(its Q, the floor).
   if (ok && !surface_only && options.final_volume_correction && !ctx.cancelled())
-    run_step("volume_correction", std::max(1, result.iterations), [&] {
-      StepOutcome vo;
-      const std::vector<Vec3> before = mesh.points;
-      vo.counters["moves_refused"] = LabelVolumeCorrection(ctx, input_volume, 5, Acceptance::kFloor);
-      vo.max_displacement = MaxDisplacement(before, mesh.points);
-      return vo;
-    });
+    correct_volumes(std::max(1, result.iterations), Acceptance::kFloor);
   if (ctx.cancelled()) return absl::CancelledError("Improve: cancelled; the mesh is valid but partly improved");
   // Where the worst tets are: the classes of the vertices of the 50 worst (diagnostics).
   StepOutcome diag;
