@@ -27,24 +27,31 @@ double Q(FlipMeasure m, const std::vector<Vec3>& p, const Tet& t) {
 }  // namespace
 
 absl::StatusOr<MutableMesh> MutableMesh::Build(const SegmentedMesh& mesh, FlipMeasure measure,
-                                               const std::function<bool()>& cancelled) {
+                                               const std::function<bool()>& cancelled,
+                                               const TetNeighbors* neighbors) {
   if (mesh.labels.size() != mesh.tets.size())
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: mesh has %d tets but %d labels", mesh.tets.size(), mesh.labels.size()));
-  auto nb = BuildTetNeighbors(mesh, nullptr, cancelled);
-  if (absl::IsCancelled(nb.status())) return nb.status();
-  if (!nb.ok())
-    return absl::InvalidArgumentError(
-        absl::StrCat("topology: input mesh is not conforming: ", nb.status().message()));
   MutableMesh m;
+  if (neighbors != nullptr && neighbors->size() == mesh.tets.size()) {
+    m.nbr_ = *neighbors;
+  } else {
+    auto nb = BuildTetNeighbors(mesh, nullptr, cancelled);
+    if (absl::IsCancelled(nb.status())) return nb.status();
+    if (!nb.ok())
+      return absl::InvalidArgumentError(
+          absl::StrCat("topology: input mesh is not conforming: ", nb.status().message()));
+    m.nbr_ = std::move(*nb);
+  }
   m.points_ = &mesh.points;
   m.measure_ = measure;
   m.tets_ = mesh.tets;
   m.labels_ = mesh.labels;
-  m.nbr_ = std::move(*nb);
   m.alive_.assign(mesh.tets.size(), 1);
   m.quality_.resize(mesh.tets.size());
-  for (size_t t = 0; t < mesh.tets.size(); ++t) m.quality_[t] = Q(measure, mesh.points, mesh.tets[t]);
+  const int64_t nt = static_cast<int64_t>(mesh.tets.size());
+#pragma omp parallel for schedule(static)
+  for (int64_t t = 0; t < nt; ++t) m.quality_[t] = Q(measure, mesh.points, mesh.tets[t]);
   m.alive_count_ = static_cast<int64_t>(mesh.tets.size());
   return m;
 }

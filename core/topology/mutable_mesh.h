@@ -29,12 +29,14 @@ inline constexpr int kMaxCavity = 512;
 
 class MutableMesh {
  public:
-  // Builds the adjacency of `mesh` (one global match, the only one). quality(t) caches
-  // `measure` of every tet. `cancelled` (may be empty) is polled by the face matching:
-  // CANCELLED when it answers true.
+  // Builds the adjacency of `mesh` (one global match, the only one), or takes `neighbors` when
+  // given: BuildTetNeighbors(mesh)'s result, which the caller keeps (the pipeline does: the
+  // match is seconds on millions of tets). quality(t) caches `measure` of every tet.
+  // `cancelled` (may be empty) is polled by the face matching: CANCELLED when it answers true.
   static absl::StatusOr<MutableMesh> Build(const SegmentedMesh& mesh,
                                            FlipMeasure measure = FlipMeasure::kQDihedral,
-                                           const std::function<bool()>& cancelled = nullptr);
+                                           const std::function<bool()>& cancelled = nullptr,
+                                           const TetNeighbors* neighbors = nullptr);
 
   const std::vector<Vec3>& points() const { return *points_; }
   int32_t num_slots() const { return static_cast<int32_t>(tets_.size()); }

@@ -90,9 +90,15 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best,
 
 namespace {
 
-// Bad tets evaluated together on a frozen mesh: large enough to share among threads, small
-// enough that few of them are invalidated by the operations applied before their turn.
-constexpr int kEvalBlock = 256;
+// Bad tets evaluated together on a frozen mesh: at least kMinEvalBlock (to share among
+// threads), and about kEvalBlocksPerPass blocks per pass at most: each block ends in a barrier,
+// where a thread the scheduler has put aside on a busy machine holds up the others, while a
+// larger block has more of its evaluations invalidated by the operations applied before their
+// turn (poly52_medium: 7 % redone with blocks of 256, 8 % with 64 blocks per pass, 19 % with 8;
+// at load 4 on 2 cores the first round's sweeps took 3.2 s at 2 threads with 64 blocks per pass,
+// 1.6 s with 8, 1.7-2.0 s at 1 thread).
+constexpr size_t kMinEvalBlock = 256;
+constexpr size_t kEvalBlocksPerPass = 16;
 
 // One bad tet's evaluation on the mesh as it was at its block's start (BestOperation's result)
 // and what it depended on besides: the stamps of its vertices and of the apexes of its face
@@ -186,7 +192,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<int32_t> star;
   SmoothedCandidate smoothed;
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
-  std::vector<Evaluation> evals(kEvalBlock);
+  std::vector<Evaluation> evals;
   int64_t reused = 0, redone = 0;
   // Composites (costly) only once the single operations have done what they can: after the
   // plain passes end (nothing done, or the pass limit), up to `passes` more passes with them.
@@ -218,8 +224,10 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
       }
       return 0;
     };
-    for (size_t b0 = 0; b0 < order.size(); b0 += kEvalBlock) {
-      const size_t b1 = std::min(order.size(), b0 + kEvalBlock);
+    const size_t block = std::max(kMinEvalBlock, (order.size() + kEvalBlocksPerPass - 1) / kEvalBlocksPerPass);
+    if (evals.size() < block) evals.resize(block);
+    for (size_t b0 = 0; b0 < order.size(); b0 += block) {
+      const size_t b1 = std::min(order.size(), b0 + block);
       const int64_t block_ops = ops;
       {
         FirstException ex;  // the budget logs allocate

@@ -14,7 +14,8 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
                                                const InterfaceStructure& iface,
                                                const TopologyOptions& options,
                                                const std::function<bool()>& cancelled,
-                                               TetNeighbors* neighbors_out) {
+                                               TetNeighbors* neighbors_out,
+                                               const TetNeighbors* neighbors_in) {
   if (!(options.quality_threshold > 0 && options.quality_threshold <= 1))
     return absl::InvalidArgumentError(absl::StrFormat(
         "topology: quality_threshold %g out of range (0, 1]", options.quality_threshold));
@@ -61,7 +62,7 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   auto t0 = Clock::now();
   auto built = topology::MutableMesh::Build(
       mesh, options.dihedral_measure ? topology::FlipMeasure::kQDihedral : topology::FlipMeasure::kQ,
-      cancelled);
+      cancelled, neighbors_in);
   if (!built.ok()) return built.status();
   topology::MutableMesh& m = *built;
   if (options.flip_and_smooth_threshold > 0) m.EnableVertexMoves(&mesh.points);

@@ -83,11 +83,13 @@ struct TopologyReport {
 // triangle lists go stale on return; vertex classes and curves stay valid).
 // `cancelled` is polled at least once a second. `neighbors_out`, if given, receives the face
 // adjacency of the returned tets (BuildTetNeighbors' result, without rebuilding it), also
-// when cancelled.
+// when cancelled. `neighbors_in`, if given, is the face adjacency of `mesh` on entry
+// (BuildTetNeighbors' result; it may be the same object as neighbors_out): not built again.
 absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
                                                const InterfaceStructure& iface,
                                                const TopologyOptions& options,
                                                const std::function<bool()>& cancelled = nullptr,
-                                               TetNeighbors* neighbors_out = nullptr);
+                                               TetNeighbors* neighbors_out = nullptr,
+                                               const TetNeighbors* neighbors_in = nullptr);
 
 }  // namespace tetflow
