@@ -161,6 +161,13 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   if (absl::Status s = UntangleStep(mesh, options, on_step, cancelled); !s.ok()) return s;
 
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
+  // Every parallel loop of the engine uses `threads`, also those that do not name it (statistics,
+  // adjacency): this thread's default for the call, put back on return.
+  struct ThreadDefault {
+    int saved = omp_get_max_threads();
+    explicit ThreadDefault(int n) { omp_set_num_threads(n); }
+    ~ThreadDefault() { omp_set_num_threads(saved); }
+  } thread_default(threads);
   // Surface-only meshes: no move may lower a vertex's worst triangle (floor 1); the triangles are
   // the mesh there, not the boundary of tets that the interior step repairs.
   // Cancellation: polled in the set-up (between its phases and within its long loops), between
@@ -384,7 +391,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       to.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - max_drift());
       // The topology step hands back the face adjacency of the tets it wrote (no rebuild here:
       // on 3 M tets that is seconds per round).
-      auto tr = ImproveTopology(mesh, ctx.iface, to, ctx.cancelled, &neighbors);
+      auto tr = ImproveTopology(mesh, ctx.iface, to, ctx.cancelled, &neighbors, &neighbors);
       if (!tr.ok()) {
         ok = false;
         return ctx.cancelled() ? absl::OkStatus() : tr.status();
