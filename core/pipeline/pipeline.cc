@@ -511,8 +511,9 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       ok = run_step("interior_smoothing", it, [&] { return InteriorSmoothing(ctx, aggressive_io); });
     // Every label's volume back to the input's (surface vertices shifted along the volume
     // gradient, within the interface bound): what the interface operations spent is returned,
-    // so the next round has the budget again and the result keeps each material's volume.
-    if (ok) ok = correct_volumes(it, Acceptance::kRelaxed);
+    // so the next round has the budget again. Only once a third of the budget is spent: the
+    // last step corrects every label anyway, and on 3 M tets a correction costs seconds.
+    if (ok && max_drift() > options.max_volume_change / 3) ok = correct_volumes(it, Acceptance::kRelaxed);
     const TargetsFigure now = MeasureTargets(mesh);
     const bool gained = now.worst > progress.worst + 1e-3 ||
                         double(now.missing) < 0.98 * double(progress.missing);
