@@ -2,6 +2,8 @@
 // cavity starts as the bad tet (or the two tets of one of its faces) and grows across the face of
 // its worst new tet, one tet at a time, the best cavity seen being kept.
 #include <algorithm>
+#include <cmath>
+#include <limits>
 
 #include "core/refinement/vertex_operation.h"
 #include "core/topology/vertex_placement.h"
@@ -18,6 +20,7 @@ constexpr int kMaxGrowth = 12;
 struct Face {
   int32_t tet;  // the cavity tet it belongs to
   int local;    // its local index there (the face opposite that vertex)
+  int at = 0;   // that tet's position in the cavity
 };
 
 // The cone tet of `f` with the new vertex nv: f's tet with the opposite vertex replaced.
@@ -37,13 +40,15 @@ std::array<int32_t, 3> SortedFace(const Tet& t, int local) {
 void Boundary(const MutableMesh& m, const std::vector<int32_t>& cav, std::vector<Face>* out,
               const std::array<int32_t, 3>* skip) {
   out->clear();
-  for (int32_t t : cav)
+  for (size_t i = 0; i < cav.size(); ++i) {
+    const int32_t t = cav[i];
     for (int f = 0; f < 4; ++f) {
       const int32_t n = m.neighbor(t, f);
       if (n != kNoTet && std::find(cav.begin(), cav.end(), n) != cav.end()) continue;
       if (skip && SortedFace(m.tet(t), f) == *skip) continue;
-      out->push_back({t, f});
+      out->push_back({t, f, int(i)});
     }
+  }
 }
 
 // Whether the cone over `faces` from a new vertex gives back the cavity's region with its
@@ -96,10 +101,15 @@ bool ConeIsSound(const MutableMesh& m, const std::vector<int32_t>& cav, const st
   return chi == (split_skipped ? 1 : 2);
 }
 
-double WorstCone(const MutableMesh& m, const std::vector<Face>& faces, int32_t nv, int* worst) {
+// The worst cone tet over `faces` and its position. A face's cone is the same while the cavity
+// grows around it (the vertex stays at its start): `known` keeps it per cavity tet and face
+// (NaN: not computed yet).
+double WorstCone(const MutableMesh& m, const std::vector<Face>& faces, int32_t nv,
+                 std::vector<std::array<double, 4>>& known, int* worst) {
   double q = 2e300;
   for (size_t i = 0; i < faces.size(); ++i) {
-    const double qi = NewTetQuality(m.points(), Cone(m, faces[i], nv), m.measure());
+    double& qi = known[faces[i].at][faces[i].local];
+    if (std::isnan(qi)) qi = NewTetQuality(m.points(), Cone(m, faces[i], nv), m.measure());
     if (qi < q) {
       q = qi;
       *worst = int(i);
@@ -136,17 +146,20 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
     skip_split = u == kNoTet;
     start = (m.points()[split[0]] + m.points()[split[1]] + m.points()[split[2]]) / 3.0;
   }
-  const int32_t nv = m.AddVertex(start);
+  const int32_t nv = BeginTrial(ctx, m, start);
   if (nv < 0) return false;
   std::vector<Face> faces;
   const std::array<int32_t, 3>* split_ptr = face >= 0 ? &split : nullptr;
   const std::array<int32_t, 3>* skip_ptr = skip_split ? &split : nullptr;
   std::vector<int32_t> best_cav;
+  constexpr double kUnknown = std::numeric_limits<double>::quiet_NaN();
+  std::vector<std::array<double, 4>> known;
   double best_q = kRefused;
   for (int g = 0; g <= kMaxGrowth; ++g) {
     Boundary(m, cav, &faces, skip_ptr);
+    known.resize(cav.size(), {kUnknown, kUnknown, kUnknown, kUnknown});
     int worst = 0;
-    const double q = WorstCone(m, faces, nv, &worst);
+    const double q = WorstCone(m, faces, nv, known, &worst);
     // On an interface the vertex stays where it starts: q is the candidate's, and one not
     // above ctx.bound is not wanted.
     if (q > best_q && (!on_interface || q > ctx.bound) &&
@@ -169,7 +182,7 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
     cav.push_back(n);
   }
   if (best_q == kRefused) {
-    m.RemoveLastVertex();
+    EndTrial(ctx, m);
     return false;
   }
   Boundary(m, best_cav, &faces, skip_ptr);
@@ -185,7 +198,7 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
     q = topology::MaxMinVertexPosition(m.points(), nv, c->new_tets.data(), int(c->new_tets.size()),
                                        m.measure(), &pos, 60, ctx.bound);
   }
-  m.RemoveLastVertex();
+  EndTrial(ctx, m);
   if (q == kRefused || q <= ctx.bound) return false;
   c->old_tets = best_cav;
   c->SetInsertion(VertexOp::kCavityInsertion, q, nv, pos,

@@ -61,7 +61,7 @@ double SignedVolume(const std::vector<Vec3>& p, const Tet& t) {
 }  // namespace
 
 bool EvalContraction(const VertexOpContext& ctx, const MutableMesh& m, int32_t seed, int32_t v,
-                     int32_t target, VertexCandidate* c) {
+                     int32_t target, VertexCandidate* c, StarCache* cache) {
   if (!ctx.allow_contraction || v == target) return false;
   const std::vector<VertexClass>& cls = *ctx.classes;
   const VertexClass cv = cls[v];
@@ -71,8 +71,12 @@ bool EvalContraction(const VertexOpContext& ctx, const MutableMesh& m, int32_t s
     if (cls[target] == VertexClass::kInterior) return false;
     if (cv == VertexClass::kCurve && !ctx.flips->is_curve_edge(v, target)) return false;
   }
-  thread_local std::vector<int32_t> star;
-  if (!topology::VertexStar(m, seed, v, topology::kMaxCavity / 2, &star)) return false;
+  thread_local StarCache own;
+  if (cache == nullptr) own.state = 0, cache = &own;
+  if (cache->state == 0)
+    cache->state = topology::VertexStar(m, seed, v, topology::kMaxCavity / 2, &cache->tets) ? 1 : 2;
+  if (cache->state != 1) return false;
+  const std::vector<int32_t>& star = cache->tets;
   const std::vector<Vec3>& p = m.points();
 
   // The new tets: every tet of the star without the edge, v renamed to target.

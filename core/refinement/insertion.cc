@@ -23,11 +23,11 @@ double WorstNew(const MutableMesh& m, const std::vector<Tet>& tets, double floor
 
 // Moves the trial vertex (the last point) to the best of `points`, by the worst new tet; a point
 // is only wanted when it beats `bound` (kRefused when none does).
-double BestOf(MutableMesh& m, const std::vector<Tet>& tets, const Vec3* points, int n,
-              double bound, Vec3* best) {
+double BestOf(const VertexOpContext& ctx, MutableMesh& m, const std::vector<Tet>& tets,
+              const Vec3* points, int n, double bound, Vec3* best) {
   double q_best = kRefused;
   for (int i = 0; i < n; ++i) {
-    m.PlaceTrialVertex(points[i]);
+    MoveTrial(ctx, m, points[i]);
     const double q = WorstNew(m, tets, std::max(q_best, bound));
     if (q > q_best && q > bound) q_best = q, *best = points[i];
   }
@@ -45,6 +45,21 @@ double PlaceInterior(MutableMesh& m, int32_t v, const std::vector<Tet>& tets, do
 }
 
 }  // namespace
+
+int32_t BeginTrial(const VertexOpContext& ctx, MutableMesh& m, const Vec3& p) {
+  if (ctx.trial < 0) return m.AddVertex(p);
+  (*ctx.trial_points)[ctx.trial] = p;
+  return ctx.trial;
+}
+
+void MoveTrial(const VertexOpContext& ctx, MutableMesh& m, const Vec3& p) {
+  if (ctx.trial < 0) m.PlaceTrialVertex(p);
+  else (*ctx.trial_points)[ctx.trial] = p;
+}
+
+void EndTrial(const VertexOpContext& ctx, MutableMesh& m) {
+  if (ctx.trial < 0) m.RemoveLastVertex();
+}
 
 const char* VertexOpName(VertexOp op, VertexClass cls) {
   static const char* kSplit[] = {"split_interior", "split_surface", "split_curve", "split_fixed"};
@@ -94,7 +109,7 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
     if (parent < 0) return false;  // no vertex to inherit the input patch or curve from
   }
   const Vec3 pa = m.points()[a], pb = m.points()[b];
-  const int32_t nv = m.AddVertex(0.5 * (pa + pb));
+  const int32_t nv = BeginTrial(ctx, m, 0.5 * (pa + pb));
   if (nv < 0) return false;
   c->new_tets.clear();
   c->new_labels.clear();
@@ -114,9 +129,9 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
   } else {
     const Vec3 trial[5] = {pa + 0.5 * (pb - pa), pa + 0.4 * (pb - pa), pa + 0.6 * (pb - pa),
                            pa + 0.3 * (pb - pa), pa + 0.7 * (pb - pa)};
-    q = BestOf(m, c->new_tets, trial, 5, ctx.bound, &pos);
+    q = BestOf(ctx, m, c->new_tets, trial, 5, ctx.bound, &pos);
   }
-  m.RemoveLastVertex();
+  EndTrial(ctx, m);
   if (q == kRefused || q <= ctx.bound) return false;
   c->SetInsertion(VertexOp::kEdgeSplit, q, nv, pos, nc, parent, a, b);
   return true;
@@ -138,7 +153,7 @@ bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int fa
     if (parent < 0) return false;
   }
   const Vec3 p0 = m.points()[f[0]], p1 = m.points()[f[1]], p2 = m.points()[f[2]];
-  const int32_t nv = m.AddVertex((p0 + p1 + p2) / 3.0);
+  const int32_t nv = BeginTrial(ctx, m, (p0 + p1 + p2) / 3.0);
   if (nv < 0) return false;
   c->old_tets.clear();
   c->new_tets.clear();
@@ -165,9 +180,9 @@ bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int fa
     const Vec3 g = (p0 + p1 + p2) / 3.0;
     const Vec3 trial[4] = {g, 0.5 * p0 + 0.25 * (p1 + p2), 0.5 * p1 + 0.25 * (p0 + p2),
                            0.5 * p2 + 0.25 * (p0 + p1)};
-    q = BestOf(m, c->new_tets, trial, 4, ctx.bound, &pos);
+    q = BestOf(ctx, m, c->new_tets, trial, 4, ctx.bound, &pos);
   }
-  m.RemoveLastVertex();
+  EndTrial(ctx, m);
   if (q == kRefused || q <= ctx.bound) return false;
   c->SetInsertion(VertexOp::kFaceSplit, q, nv, pos,
                   interior ? VertexClass::kInterior : VertexClass::kSurface, parent);

@@ -2,7 +2,10 @@
 // tet below the aggressive targets, worst first, the best of the flips (core/topology), vertex
 // insertion (edge and face splits, interior and on interfaces) and vertex removal (edge
 // contraction, interior, within a patch, along a curve), applied when it raises the worst tet
-// where it acts (hill climbing). Vertex numbering: surviving vertices keep their order (input
+// where it acts (hill climbing). The bad tets are evaluated in batches, side by side, against
+// the mesh as it is at the batch's start; the operations are then applied one at a time in the
+// serial order, each only if the tets it replaces are still there unchanged (else the tet is
+// evaluated again), so the result does not depend on the thread count. Vertex numbering: surviving vertices keep their order (input
 // vertices first, in input order), new vertices come after them in the order they were made.
 #pragma once
 
@@ -49,6 +52,9 @@ struct RefineOptions {
   bool contraction = true;
   bool interface_operations = true;  // insert and contract on interfaces and the boundary too
   TopologyOptions flips;             // the flips' legality settings and the volume budget
+  // Threads that evaluate bad tets side by side (0: OpenMP's default). The result does not
+  // depend on it (RefineMesh).
+  int threads = 0;
 };
 
 struct RefineReport {

@@ -71,7 +71,17 @@ struct VertexOpContext {
   // Only a candidate whose worst new measure is above this is wanted (the best found so far):
   // an evaluator may return false as soon as it knows the candidate cannot beat it.
   double bound = kRefused;
+  // An insertion's trial vertex: with `trial` >= 0, the slot trial_points[trial] (past the
+  // mesh's vertices, used by no tet; one per thread, so that evaluations can run side by side);
+  // otherwise a vertex appended to the mesh's points and taken back afterwards.
+  int32_t trial = -1;
+  std::vector<Vec3>* trial_points = nullptr;
 };
+
+// The trial vertex at `p` (ctx.trial's slot, or appended to m's points): its index, -1 if none.
+int32_t BeginTrial(const VertexOpContext& ctx, MutableMesh& m, const Vec3& p);
+void MoveTrial(const VertexOpContext& ctx, MutableMesh& m, const Vec3& p);
+void EndTrial(const VertexOpContext& ctx, MutableMesh& m);
 
 // Splits edge (a, b) (the ring `ring`) at one of its points: an interior edge at the max-min
 // position of the new vertex over its 2 nt new tets (it starts at the midpoint), an interface
@@ -101,8 +111,14 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
 // patch, the interface triangles renamed; curve v: along its curve; fixed: never. Refused
 // unless the interface triangles of the region come out as before with v renamed, every new
 // tet is certainly positive, the volume budget allows the change and, on interfaces, the new
-// triangles stay near the input (ctx.near_input). `seed` is a live tet containing v.
+// triangles stay near the input (ctx.near_input). `seed` is a live tet containing v. `star`,
+// when given, keeps v's star once walked (a caller trying several targets of one vertex with
+// the same seed walks it once).
+struct StarCache {
+  std::vector<int32_t> tets;
+  int state = 0;  // 0: not walked yet, 1: walked, 2: too large
+};
 bool EvalContraction(const VertexOpContext& ctx, const MutableMesh& m, int32_t seed, int32_t v,
-                     int32_t target, VertexCandidate* c);
+                     int32_t target, VertexCandidate* c, StarCache* star = nullptr);
 
 }  // namespace tetflow::refinement

@@ -266,6 +266,44 @@ TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
     EXPECT_FALSE(in_points.count({mesh.points[v].x(), mesh.points[v].y(), mesh.points[v].z()}));
 }
 
+// The batches' evaluations run side by side; the operations are applied in the serial order,
+// and an evaluation overtaken by the batch's own operations is redone: the step gives the same
+// mesh, bit for bit, at one thread and at two.
+TEST(Refinement, StepGivesTheSameMeshWhateverTheThreadCount) {
+  PhantomOptions po;
+  po.n = 6;
+  po.jitter = 0.3;
+  const SegmentedMesh input = MakeVoxelPhantom(po);
+  auto nb = BuildTetNeighbors(input);
+  ASSERT_TRUE(nb.ok());
+  auto is = BuildInterfaceStructure(input, *nb, 45.0);
+  ASSERT_TRUE(is.ok());
+  const size_t n0 = input.points.size();
+  SegmentedMesh out[2] = {input, input};
+  std::map<std::string, int64_t> counters[2];
+  for (int k = 0; k < 2; ++k) {
+    InterfaceStructure iface = *is;
+    VertexRecords rec{iface.vertex_class, std::vector<int32_t>(n0, 0),
+                      std::vector<int32_t>(n0, 0), std::vector<int32_t>(n0, 0)};
+    RefineOptions ro;
+    ro.quality_threshold = 3.0;  // every tet
+    ro.insertion_threshold = 3.0;
+    ro.max_vertices = int64_t(1.3 * double(n0));
+    ro.threads = k + 1;
+    auto r = RefineMesh(out[k], iface, rec, [](int32_t, const Vec3&) { return true; }, ro, nullptr);
+    ASSERT_TRUE(r.ok()) << r.status();
+    for (const auto& [name, v] : r->counters)
+      if (name.rfind("ms_", 0) != 0 && name.rfind("cpu_ms", 0) != 0) counters[k][name] = v;
+    EXPECT_EQ(NotPositive(out[k]), 0);
+  }
+  EXPECT_NE(out[0].points.size(), n0);  // the vertex set did change
+  EXPECT_GT(counters[0]["evaluated_again"], 0);  // some evaluations were overtaken
+  EXPECT_EQ(out[0].points, out[1].points);
+  EXPECT_EQ(out[0].tets, out[1].tets);
+  EXPECT_EQ(out[0].labels, out[1].labels);
+  EXPECT_EQ(counters[0], counters[1]);
+}
+
 TEST(Refinement, AggressiveModeBeatsDefaultModeWithinTheFidelityBounds) {
   PhantomOptions po;
   po.n = 8;
