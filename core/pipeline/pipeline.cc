@@ -476,6 +476,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     RefineOptions ro;
     ro.quality_threshold = options.aggressive_threshold;
     ro.max_vertices = max_vertices;
+    ro.threads = options.threads;
     ro.flips.coplanar_angle_deg = options.coplanar_angle;
     ro.flips.edge_removal = options.edge_removal;
     ro.flips.interface_flips = options.interface_flips;
