@@ -326,10 +326,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
           ev.vctx.trial = -1;
         }
         mesh.points.resize(np);
-        if (ex.failed()) {
-          status = ex.ToStatus("refinement");
-          break;
-        }
+        ex.RethrowIfAny();  // (std::bad_alloc) as the evaluations do when run at their turn
       }
       for (size_t i = b0; i < b1; ++i) {
         const int32_t t = order[i];
