@@ -27,7 +27,7 @@ std::vector<PlannedStep> PlannedSchedule(const ImproveOptions& o, bool surface_o
   }
   int last = o.outer_iterations;
   // Aggressive mode: rounds of refinement, each followed by the max-min step and the volume
-  // correction.
+  // correction (which a round that spent under a third of the volume budget skips).
   if (aggressive)
     for (int r = 1; r <= o.aggressive_rounds; ++r) {
       ++last;

@@ -19,8 +19,8 @@ struct PlannedStep {
 
 // The steps Improve() reports with `options` when no round stops early (stop_when_stalled) and
 // nothing is cancelled: "input", the enabled steps of every outer iteration, in aggressive mode
-// "refinement" + "interior_smoothing" + "volume_correction" per aggressive round, "polish",
-// "final".
+// "refinement" + "interior_smoothing" + "volume_correction" per aggressive round (the last one
+// only where the round spent a third of the volume budget), "polish", "final".
 // `staircase_input` is the input report's counter "staircase_input" (patch fairing turns itself
 // on for staircase input); `surface_only` its StepReport::surface_only.
 std::vector<PlannedStep> PlannedSchedule(const ImproveOptions& options, bool surface_only,

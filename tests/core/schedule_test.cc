@@ -73,7 +73,24 @@ TEST(PlannedSchedule, EqualsTheStepsImproveReports) {
     o.threads = 1;
     for (const auto& [k, v] : c.set) ASSERT_TRUE(SetOption(o, k, v).ok()) << k;
     RunLog r = RunImprove(Phantom(), o);
-    EXPECT_EQ(Names(PlannedSchedule(o, r.surface_only, r.staircase)), r.reported);
+    const std::vector<std::string> planned = Names(PlannedSchedule(o, r.surface_only, r.staircase));
+    if (o.mode != "aggressive") {
+      EXPECT_EQ(planned, r.reported);
+      continue;
+    }
+    // Aggressive rounds skip their volume correction when they spent little of the budget: the
+    // reported steps are the planned ones in order, with at most those left out.
+    size_t k = 0;
+    for (const std::string& p : planned) {
+      if (k < r.reported.size() && r.reported[k] == p) {
+        ++k;
+        continue;
+      }
+      const int round = std::stoi(p.substr(p.find('@') + 1));
+      EXPECT_TRUE(p.rfind("volume_correction@", 0) == 0 && round > o.outer_iterations)
+          << "planned " << p << " was not reported";
+    }
+    EXPECT_EQ(k, r.reported.size()) << "reported steps the plan does not have";
   }
 }
 
