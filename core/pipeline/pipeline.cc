@@ -534,6 +534,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       ctx.hint = std::move(default_rounds->hint);
       stats = default_rounds->stats;
       if (!ctx.Refresh()) return absl::CancelledError("Improve: cancelled; the mesh is valid but partly improved");
+      distance_of.clear();  // the vertices' records are the default rounds' again
       reverted = true;
     }
     default_rounds.reset();
