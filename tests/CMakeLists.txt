@@ -4,7 +4,7 @@
 set(TETFLOW_TEST_DATA ${CMAKE_CURRENT_SOURCE_DIR}/data)
 get_filename_component(TETFLOW_SHARED_DIR ${PROJECT_SOURCE_DIR}/../shared ABSOLUTE)
 
-add_library(tetflow_test_support STATIC support/test_support.cc support/independent_check.cc)
+add_library(tetflow_test_support STATIC support/test_support.cc support/independent_check.cc support/server_process.cc)
 target_link_libraries(tetflow_test_support PUBLIC tetflow_core GTest::gtest GTest::gmock)
 target_compile_definitions(tetflow_test_support PUBLIC
   TETFLOW_TEST_DATA="${TETFLOW_TEST_DATA}" TETFLOW_SHARED_DIR="${TETFLOW_SHARED_DIR}")

@@ -11,6 +11,7 @@
 
 #include "client/cpp/lib/tetflow_client.h"
 #include "gtest/gtest.h"
+#include "support/server_process.h"
 #include "support/test_support.h"
 
 namespace tetflow::client {
@@ -18,54 +19,26 @@ namespace {
 
 const char* kToken = "tok-cpp-test";
 
+// tetflow-server with a token file, its stderr appended to DATA/server.log.
 class RealServer {
  public:
   explicit RealServer(std::string data) : data_(std::move(data)) {
     std::ofstream(data_ + "/tokens.txt") << kToken << " tester\n";
   }
-  ~RealServer() { Stop(SIGKILL); }
 
   bool Start(const std::string& listen = "127.0.0.1:0") {
-    int out[2];
-    if (pipe(out) != 0) return false;
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out[1], 1);
-      close(out[0]);
-      const std::string log = data_ + "/server.log";
-      std::freopen(log.c_str(), "a", stderr);
-      const std::string d = data_ + "/data";
-      execl(TETFLOW_SERVER_BINARY, TETFLOW_SERVER_BINARY, "--data", d.c_str(), "--listen",
-            listen.c_str(), "--tokens", (data_ + "/tokens.txt").c_str(), "--grace", "0.2",
-            static_cast<char*>(nullptr));
-      _exit(127);
-    }
-    close(out[1]);
-    FILE* f = fdopen(out[0], "r");
-    char line[256] = {0};
-    const bool got = std::fgets(line, sizeof line, f) != nullptr;
-    std::fclose(f);
-    std::string s = got ? line : "";
-    const std::string prefix = "listening on ";
-    if (s.rfind(prefix, 0) != 0) return false;
-    address_ = s.substr(prefix.size());
-    while (!address_.empty() && (address_.back() == '\n' || address_.back() == '\r'))
-      address_.pop_back();
-    return true;
+    tetflow::testing::ServerProcess::Launch l;
+    l.stderr_path = data_ + "/server.log";
+    return process_.Start({"--data", data_ + "/data", "--listen", listen, "--tokens", data_ + "/tokens.txt",
+                           "--grace", "0.2"},
+                          l);
   }
-  void Stop(int sig = SIGTERM) {
-    if (pid_ <= 0) return;
-    kill(pid_, sig);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-  }
-  const std::string& address() const { return address_; }
+  void Stop(int sig = SIGTERM) { process_.Signal(sig); }
+  const std::string& address() const { return process_.address(); }
 
  private:
   std::string data_;
-  std::string address_;
-  pid_t pid_ = -1;
+  tetflow::testing::ServerProcess process_{TETFLOW_SERVER_BINARY};
 };
 
 int TwoLabels(int i, int, int) { return i < 2 ? 1 : 2; }

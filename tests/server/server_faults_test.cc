@@ -3,14 +3,10 @@
 // full disk (RLIMIT_FSIZE): a clear error, nothing left behind, no descriptor leaked, and the
 // server keeps serving; a client that stops sending or never reads does not hold it. Bounded:
 // about a minute in all.
-#include <dirent.h>
 #include <signal.h>
 #include <sys/resource.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
-#include <cstdio>
 #include <filesystem>
 #include <random>
 #include <thread>
@@ -30,71 +26,14 @@ namespace {
 using namespace std::chrono_literals;
 using testing::Ctx;
 
-class Server {
- public:
-  // Starts tetflow-server (with RLIMIT_FSIZE = fsize bytes when > 0); waits for "listening on".
+// tetflow-server, started with RLIMIT_FSIZE = fsize bytes when fsize > 0.
+struct Server : testing::ServerProcess {
+  Server() : testing::ServerProcess(TETFLOW_SERVER_BINARY) {}
   bool Start(const std::vector<std::string>& args, rlim_t fsize = 0) {
-    int out[2];
-    if (pipe(out) != 0) return false;
-    pid_ = fork();
-    if (pid_ == 0) {
-      dup2(out[1], 1);
-      close(out[0]);
-      close(out[1]);
-      if (fsize > 0) {
-        rlimit r{fsize, fsize};
-        setrlimit(RLIMIT_FSIZE, &r);
-      }
-      std::vector<char*> argv;
-      static std::string bin = TETFLOW_SERVER_BINARY;
-      argv.push_back(bin.data());
-      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      execv(bin.c_str(), argv.data());
-      _exit(127);
-    }
-    close(out[1]);
-    FILE* f = fdopen(out[0], "r");
-    char line[256];
-    while (fgets(line, sizeof line, f)) {
-      std::string l(line);
-      if (absl::StartsWith(l, "listening on ")) {
-        address_ = l.substr(13);
-        while (!address_.empty() && isspace(static_cast<unsigned char>(address_.back()))) address_.pop_back();
-        out_ = f;
-        return true;
-      }
-    }
-    fclose(f);
-    return false;
+    Launch l;
+    l.file_size_limit = fsize;
+    return ServerProcess::Start(args, l);
   }
-  int Kill(int sig) {
-    kill(pid_, sig);
-    int st = 0;
-    waitpid(pid_, &st, 0);
-    pid_ = -1;
-    if (out_) fclose(out_);
-    out_ = nullptr;
-    return WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
-  }
-  bool Alive() const { return pid_ > 0 && ::kill(pid_, 0) == 0; }
-  int OpenFds() const {
-    int n = 0;
-    if (DIR* d = opendir(absl::StrCat("/proc/", pid_, "/fd").c_str())) {
-      while (readdir(d)) ++n;
-      closedir(d);
-    }
-    return n;
-  }
-  ~Server() {
-    if (pid_ > 0) Kill(SIGKILL);
-  }
-  const std::string& address() const { return address_; }
-
- private:
-  pid_t pid_ = -1;
-  FILE* out_ = nullptr;
-  std::string address_;
 };
 
 std::vector<std::string> Args(const std::string& dir, std::vector<std::string> more = {}) {
@@ -134,7 +73,7 @@ TEST(ServerFaults, KillMinus9ManyTimesLosesNothingAndEveryJobSucceeds) {
   std::mt19937 rng(7);
   for (int k = 0; k < 10; ++k) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50 + rng() % 250));
-    EXPECT_EQ(s.Kill(SIGKILL), -SIGKILL);
+    EXPECT_EQ(s.Signal(SIGKILL), -SIGKILL);
     ASSERT_TRUE(s.Start(args)) << "restart " << k;
     stub = testing::Connect(s.address());
   }

@@ -1,10 +1,5 @@
 #include "server_test_util.h"
 
-#include <poll.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <chrono>
 #include <thread>
 
@@ -12,7 +7,6 @@
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
-#include "support/wait.h"
 #include "server/job_manager.h"
 #include "server/mesh_convert.h"
 
@@ -195,76 +189,6 @@ v1::JobEvent StepEvent(const std::string& id, int64_t seq, const std::string& st
   e.set_sequence(seq);
   e.mutable_step()->set_step(step);
   return e;
-}
-
-bool ServerProcess::Start(const std::vector<std::string>& args) {
-  int out[2];
-  if (pipe(out) != 0) return false;
-  pid_ = fork();
-  if (pid_ == 0) {
-    dup2(out[1], 1);
-    close(out[0]);
-    close(out[1]);
-    std::vector<char*> argv;
-    std::string bin = binary_;
-    argv.push_back(bin.data());
-    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(bin.c_str(), argv.data());
-    _exit(127);
-  }
-  close(out[1]);
-  out_ = out[0];
-  const auto until = std::chrono::steady_clock::now() + kWaitLimit;
-  std::string text;
-  for (;;) {
-    const size_t nl = text.find('\n');
-    if (nl != std::string::npos) {
-      const std::string l = text.substr(0, nl);
-      text.erase(0, nl + 1);
-      if (absl::StartsWith(l, "listening on ")) {
-        address_ = l.substr(13);
-        while (!address_.empty() && address_.back() == '\r') address_.pop_back();
-        return true;
-      }
-      continue;
-    }
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(until - std::chrono::steady_clock::now());
-    pollfd p{out_, POLLIN, 0};
-    if (left.count() <= 0 || poll(&p, 1, int(left.count())) <= 0) {
-      ADD_FAILURE() << "tetflow-server printed no 'listening on' line within " << kWaitLimit.count() << " s";
-      return false;
-    }
-    char buf[256];
-    const ssize_t n = read(out_, buf, sizeof buf);
-    if (n <= 0) return false;  // exited before serving
-    text.append(buf, size_t(n));
-  }
-}
-
-int ServerProcess::Wait() {
-  int st = 0;
-  const ::testing::AssertionResult exited =
-      WaitFor([&] { return waitpid(pid_, &st, WNOHANG) == pid_; },
-              "tetflow-server (pid " + std::to_string(pid_) + ") to exit", kWaitLimit, std::chrono::milliseconds(10));
-  EXPECT_TRUE(exited);
-  if (!exited) {
-    kill(pid_, SIGKILL);
-    waitpid(pid_, &st, 0);
-  }
-  pid_ = -1;
-  if (out_ >= 0) close(out_);
-  out_ = -1;
-  return WIFEXITED(st) ? WEXITSTATUS(st) : -WTERMSIG(st);
-}
-
-int ServerProcess::Signal(int sig) {
-  kill(pid_, sig);
-  return Wait();
-}
-
-ServerProcess::~ServerProcess() {
-  if (pid_ > 0) Signal(SIGKILL);
 }
 
 }  // namespace tetflow::testing

@@ -1,5 +1,5 @@
 // Helpers for the server tests: meshes to and from the wire, thin calls over the stub, store
-// records, and tetflow-server as a child process.
+// records (tetflow-server as a child process: support/server_process.h).
 #pragma once
 
 #include <sys/types.h>
@@ -13,6 +13,7 @@
 
 #include "core/mesh/segmented_mesh.h"
 #include "server/job_store.h"
+#include "support/server_process.h"
 #include "tetflow/v1/tetflow.grpc.pb.h"
 
 namespace tetflow::testing {
@@ -57,27 +58,5 @@ server::StoredJob MakeJob(const std::string& id, const std::string& owner = "", 
 server::StoredJob NewJob(const std::string& id, const std::string& req = "");
 // A step event of `id` with sequence `seq`.
 v1::JobEvent StepEvent(const std::string& id, int64_t seq, const std::string& step);
-
-// tetflow-server (the binary at `binary`) as a child process, its stdout read for the address.
-class ServerProcess {
- public:
-  explicit ServerProcess(std::string binary) : binary_(std::move(binary)) {}
-  ~ServerProcess();  // SIGKILL when still running
-  ServerProcess(const ServerProcess&) = delete;
-  ServerProcess& operator=(const ServerProcess&) = delete;
-  // Starts the server; waits (bounded by kWaitLimit) for its "listening on ADDR" line.
-  bool Start(const std::vector<std::string>& args);
-  // The exit status (or -signal). A process that does not exit within the wait limit is a
-  // failure (with a message), then killed.
-  int Wait();
-  int Signal(int sig);
-  const std::string& address() const { return address_; }
-
- private:
-  const std::string binary_;
-  pid_t pid_ = -1;
-  int out_ = -1;  // kept open until Wait(): the server's later stdout lines must not hit EPIPE
-  std::string address_;
-};
 
 }  // namespace tetflow::testing
