@@ -18,6 +18,7 @@
 // one tet falls below what the move must beat.
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
@@ -314,11 +315,17 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
   const std::string key = absl::StrCat(options.objective, "/", options.measure, "/", options.target_quality, "/",
                                        options.move_interface, "/", nt);
   const bool resume = ctx.interior_key == key && ctx.interior_snapshot.size() == n;
+  // The per-vertex loops below are independent per vertex (or only set flags to 1): parallel,
+  // with the same result at any thread count.
+  const int64_t nv = int64_t(n);
   std::vector<char> changed(n, 1);
-  if (resume)
-    for (size_t v = 0; v < n; ++v) changed[v] = pts[v] != ctx.interior_snapshot[v];
+  if (resume) {
+#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+    for (int64_t v = 0; v < nv; ++v) changed[v] = pts[v] != ctx.interior_snapshot[v];
+  }
   std::vector<char> active(n, 0), moved(n, 0);
-  for (size_t v = 0; v < n; ++v) {
+#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+  for (int64_t v = 0; v < nv; ++v) {
     bool dirty = !resume || !ctx.interior_settled[v];
     if (!dirty)
       for (int32_t t : ctx.vt.of(int32_t(v)))
@@ -330,7 +337,8 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
   int sweeps = 0;
   for (int it = 0; it < options.iterations; ++it) {
     int64_t visits = 0;
-    for (size_t v = 0; v < n; ++v) visits += active[v];
+#pragma omp parallel for schedule(static) num_threads(ctx.threads) reduction(+ : visits)
+    for (int64_t v = 0; v < nv; ++v) visits += active[v];
     if (visits == 0) break;
     total_visits += visits;
     ++sweeps;
@@ -344,14 +352,17 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
     // its neighbours), still eligible.
     std::fill(active.begin(), active.end(), 0);
     int64_t m = 0;
-    for (size_t v = 0; v < n; ++v) {
+#pragma omp parallel for schedule(static) num_threads(ctx.threads) reduction(+ : m)
+    for (int64_t v = 0; v < nv; ++v) {
       if (!moved[v]) continue;
       ++m;
       if (moved[v] < 2) continue;
+      // Threads may set the same flag: relaxed atomic stores of the same value.
       for (int32_t t : ctx.vt.of(int32_t(v)))
-        for (int32_t u : tets[t]) active[u] = 1;
+        for (int32_t u : tets[t]) std::atomic_ref<char>(active[u]).store(1, std::memory_order_relaxed);
     }
-    for (size_t v = 0; v < n; ++v)
+#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+    for (int64_t v = 0; v < nv; ++v)
       if (active[v]) active[v] = eligible(int32_t(v));
     total_moved += m;
   }

@@ -93,31 +93,65 @@ bool GeomContext::Refresh() {
     for (int32_t t = 0; t < int32_t(iface.triangles.size()); ++t)
       for (int32_t v : iface.triangles[t]) vtri[fill[v]++] = t;
   }
-  // Greedy colouring in vertex order (deterministic): conflicting vertices share an element.
+  // Greedy colouring in vertex order (deterministic): a movable vertex takes the lowest colour
+  // that no earlier movable vertex sharing an element with it has. Those earlier neighbours are
+  // gathered first, in parallel by blocks of vertices (sorted, without repeats); one thread then
+  // colours in vertex order reading only them: the same colours as one pass over the stars.
+  constexpr int64_t kColourBlock = 2048;
+  const int64_t nblocks = (int64_t(n) + kColourBlock - 1) / kColourBlock;
+  struct EarlierNeighbours {
+    std::vector<int32_t> end;   // per vertex of the block: where its list ends in `list`
+    std::vector<int32_t> list;
+  };
+  std::vector<EarlierNeighbours> earlier(nblocks);
+  {
+    FirstException ex;  // the lists allocate (core/parallel/first_exception.h)
+#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (nblocks > 1)
+    for (int64_t b = 0; b < nblocks; ++b) ex.Run([&] {
+      EarlierNeighbours& e = earlier[b];
+      const int32_t v0 = int32_t(b * kColourBlock), v1 = int32_t(std::min<int64_t>(n, (b + 1) * kColourBlock));
+      e.end.resize(v1 - v0);
+      for (int32_t v = v0; v < v1; ++v) {
+        const size_t first = e.list.size();
+        if (movable(v)) {
+          auto add = [&](int32_t u) {
+            if (u < v && movable(u)) e.list.push_back(u);
+          };
+          if (!surface_only)
+            for (int32_t t : vt.of(v))
+              for (int32_t u : mesh->tets[t]) add(u);
+          for (int32_t t : tris_of(v))
+            for (int32_t u : iface.triangles[t]) add(u);
+          std::sort(e.list.begin() + first, e.list.end());
+          e.list.erase(std::unique(e.list.begin() + first, e.list.end()), e.list.end());
+        }
+        e.end[v - v0] = int32_t(e.list.size());
+      }
+    });
+    ex.RethrowIfAny();
+  }
+  if (cancelled && cancelled()) {
+    colours.clear();
+    return false;
+  }
   std::vector<int32_t> colour(n, -1);
   std::vector<int32_t> stamp;
   int32_t ncolours = 0;
-  for (size_t v = 0; v < n; ++v) {
-    if ((v & 0xffff) == 0 && cancelled && cancelled()) {
-      colours.clear();
-      return false;
+  for (int64_t b = 0; b < nblocks; ++b) {
+    const EarlierNeighbours& e = earlier[b];
+    const int32_t v0 = int32_t(b * kColourBlock);
+    int32_t from = 0;
+    for (int32_t i = 0; i < int32_t(e.end.size()); from = e.end[i++]) {
+      const int32_t v = v0 + i;
+      if (!movable(v)) continue;
+      stamp.resize(ncolours + 1, -1);
+      for (int32_t k = from; k < e.end[i]; ++k) stamp[colour[e.list[k]]] = v;
+      int32_t c = 0;
+      while (c < ncolours && stamp[c] == v) ++c;
+      colour[v] = c;
+      if (c == ncolours) ++ncolours;
     }
-    if (!movable(int32_t(v))) continue;
-    auto mark = [&](int32_t u) {
-      const int32_t c = colour[u];
-      if (c >= 0) stamp[c] = int32_t(v);
-    };
-    stamp.resize(ncolours + 1, -1);
-    if (!surface_only) {
-      for (int32_t t : vt.of(int32_t(v)))
-        for (int32_t u : mesh->tets[t]) mark(u);
-    }
-    for (int32_t t : tris_of(int32_t(v)))
-      for (int32_t u : iface.triangles[t]) mark(u);
-    int32_t c = 0;
-    while (c < ncolours && stamp[c] == int32_t(v)) ++c;
-    colour[v] = c;
-    if (c == ncolours) ++ncolours;
+    std::vector<int32_t>().swap(earlier[b].list);  // done with: the memory goes back early
   }
   colours.assign(ncolours, {});
   for (size_t v = 0; v < n; ++v)
@@ -313,16 +347,25 @@ bool ConstrainToClass(GeomContext& ctx, int32_t v, const Vec3& p, Constraint c, 
 }
 
 std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& m) {
+  const int64_t n = int64_t(m.tets.size());
+  // Each tet's signed volume, (b - a) . ((c - a) x (d - a)) / 6, in parallel (the scattered point
+  // reads are the dear part); then one thread sums them in tet order: the same rounding as a
+  // serial loop, whatever the thread count. Allocated first: the loop's body cannot throw.
+  std::vector<double> tet_volume(n);
+#pragma omp parallel for schedule(static) if (n > 16384)
+  for (int64_t t = 0; t < n; ++t) {
+    const Tet& tv = m.tets[t];
+    tet_volume[t] = (m.points[tv[1]] - m.points[tv[0]])
+                        .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
+                    6.0;
+  }
   std::map<int32_t, double> v;
   // Labels come in runs: the entry is looked up once per run (a map's node stays put).
   double* sum = nullptr;
   int32_t label = 0;
-  for (size_t t = 0; t < m.tets.size(); ++t) {
-    const Tet& tv = m.tets[t];
+  for (int64_t t = 0; t < n; ++t) {
     if (sum == nullptr || m.labels[t] != label) label = m.labels[t], sum = &v[label];
-    *sum += (m.points[tv[1]] - m.points[tv[0]])
-                .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
-            6.0;
+    *sum += tet_volume[t];
   }
   return v;
 }

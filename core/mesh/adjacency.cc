@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <memory>
 
+#include <omp.h>
+
 #include "absl/strings/str_format.h"
 #include "core/parallel/first_exception.h"
 
@@ -15,21 +17,42 @@ VertexTets BuildVertexTets(const SegmentedMesh& mesh) {
 }
 
 absl::StatusOr<VertexTets> BuildVertexTets(const SegmentedMesh& mesh, const CancelCheck& cancelled) {
-  constexpr size_t kPoll = size_t{1} << 22;  // tets between polls (a few ms each)
-  auto stop = [&](size_t t) { return cancelled && t % kPoll == 0 && cancelled(); };
+  const auto kCancelled = [] { return absl::CancelledError("cancelled while building vertex->tets"); };
   VertexTets vt;
-  const size_t nv = mesh.points.size();
-  vt.offsets.assign(nv + 1, 0);
-  for (size_t t = 0; t < mesh.tets.size(); ++t) {
-    if (stop(t)) return absl::CancelledError("cancelled while building vertex->tets");
-    for (int32_t v : mesh.tets[t]) ++vt.offsets[v + 1];
+  const int64_t nv = int64_t(mesh.points.size());
+  const int64_t nt = int64_t(mesh.tets.size());
+  // A counting sort by vertex over K contiguous ranges of tets, one per thread: range k counts
+  // its tets per vertex, each vertex's row gives range k the slots after ranges 0..k-1, and each
+  // range fills its slots in tet order. So every row is in increasing tet order, as one pass
+  // would leave it, whatever K. The counts are K rows of nv (small meshes: one range).
+  const int64_t K = nt < 65536 ? 1 : std::clamp<int64_t>(omp_get_max_threads(), 1, 16);
+  std::vector<int64_t> slot(size_t(K * nv), 0);
+  auto begin = [&](int64_t k) { return nt * k / K; };
+  if (cancelled && cancelled()) return kCancelled();
+#pragma omp parallel for schedule(static, 1) num_threads(int(K))
+  for (int64_t k = 0; k < K; ++k) {
+    int64_t* count = slot.data() + k * nv;
+    for (int64_t t = begin(k); t < begin(k + 1); ++t)
+      for (int32_t v : mesh.tets[t]) ++count[v];
   }
-  for (size_t i = 0; i < nv; ++i) vt.offsets[i + 1] += vt.offsets[i];
+  if (cancelled && cancelled()) return kCancelled();
+  vt.offsets.assign(nv + 1, 0);
+  for (int64_t v = 0; v < nv; ++v) {
+    int64_t at = vt.offsets[v];
+    for (int64_t k = 0; k < K; ++k) {
+      const int64_t c = slot[k * nv + v];
+      slot[k * nv + v] = at;
+      at += c;
+    }
+    vt.offsets[v + 1] = at;
+  }
   vt.tets.resize(vt.offsets[nv]);
-  std::vector<int64_t> fill(vt.offsets.begin(), vt.offsets.end() - 1);
-  for (size_t t = 0; t < mesh.tets.size(); ++t) {
-    if (stop(t)) return absl::CancelledError("cancelled while building vertex->tets");
-    for (int32_t v : mesh.tets[t]) vt.tets[fill[v]++] = static_cast<int32_t>(t);
+  if (cancelled && cancelled()) return kCancelled();
+#pragma omp parallel for schedule(static, 1) num_threads(int(K))
+  for (int64_t k = 0; k < K; ++k) {
+    int64_t* fill = slot.data() + k * nv;
+    for (int64_t t = begin(k); t < begin(k + 1); ++t)
+      for (int32_t v : mesh.tets[t]) vt.tets[fill[v]++] = static_cast<int32_t>(t);
   }
   return vt;
 }
