@@ -16,6 +16,7 @@
 #include "absl/strings/str_format.h"
 #include "core/geometry/move_guard.h"
 #include "core/geometry/steps.h"
+#include "core/geometry/triangle_figures.h"
 #include "core/interfaces/interface_structure.h"
 #include "core/interfaces/staircase.h"
 #include "core/mesh/adjacency.h"
@@ -34,17 +35,8 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-std::map<int32_t, double> LabelVolumes(const SegmentedMesh& m) {
-  std::map<int32_t, double> v;
-  // Fixed-order serial sum: deterministic. Labels come in runs: one map look-up per run.
-  double* sum = nullptr;
-  int32_t label = 0;
-  for (size_t t = 0; t < m.tets.size(); ++t) {
-    if (sum == nullptr || m.labels[t] != label) label = m.labels[t], sum = &v[label];
-    *sum += TetVolume(m, t);
-  }
-  return v;
-}
+// Each label's volume, summed in tet order (the tets measured in parallel: move_guard.h).
+std::map<int32_t, double> LabelVolumes(const SegmentedMesh& m) { return LabelVolumeMap(m); }
 
 // Aggressive mode's progress: how many tets miss the targets (topology::TargetsMeasure < 1),
 // the lowest targets measure, and the lowest min(Q, S) (topology::DihedralScore: default mode's
@@ -82,26 +74,13 @@ bool BelowForTargets(const TargetsFigure& a, const TargetsFigure& b) {
 }
 
 void TriangleFigures(const SegmentedMesh& m, const std::vector<Tri>& tris, StepReport* r) {
-  r->triangle_angle_histogram.assign(180, 0);
+  TriangleFigureSet f = MeasureTriangleFigures(m.points, tris);
+  r->triangle_angle_histogram = std::move(f.angle_histogram);
   if (tris.empty()) return;
-  double qmin = 1e300, qsum = 0, amin = 180, amax = 0;
-  for (const Tri& t : tris) {
-    const Vec3 &a = m.points[t[0]], &b = m.points[t[1]], &c = m.points[t[2]];
-    const double q = TriangleQuality(a, b, c);
-    qmin = std::min(qmin, q);
-    qsum += q;
-    const Vec3* p[3] = {&a, &b, &c};
-    for (int k = 0; k < 3; ++k) {
-      const Vec3 u = *p[(k + 1) % 3] - *p[k], w = *p[(k + 2) % 3] - *p[k];
-      const double ang = std::atan2(u.cross(w).norm(), u.dot(w)) * 180.0 / M_PI;
-      amin = std::min(amin, ang), amax = std::max(amax, ang);
-      r->triangle_angle_histogram[std::clamp(int(ang), 0, 179)]++;
-    }
-  }
-  r->triangle_q_min = qmin;
-  r->triangle_q_avg = qsum / double(tris.size());
-  r->triangle_angle_min = amin;
-  r->triangle_angle_max = amax;
+  r->triangle_q_min = f.q_min;
+  r->triangle_q_avg = f.q_avg;
+  r->triangle_angle_min = f.angle_min;
+  r->triangle_angle_max = f.angle_max;
 }
 
 }  // namespace
