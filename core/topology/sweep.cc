@@ -1,7 +1,6 @@
 #include "core/topology/sweep.h"
 
 #include <omp.h>
-#include <time.h>
 
 #include <algorithm>
 #include <cmath>
@@ -10,6 +9,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/parallel/first_exception.h"
+#include "core/parallel/gainful_threads.h"
 #include "core/quality/dihedral_floor.h"
 #include "core/topology/edge_ring.h"
 #include "core/topology/flip_and_smooth.h"
@@ -100,18 +100,6 @@ namespace {
 // 1.6 s with 8, 1.7-2.0 s at 1 thread).
 constexpr size_t kMinEvalBlock = 256;
 constexpr size_t kEvalBlocksPerPass = 16;
-// The threads evaluate a block in parallel while its wall time is under this fraction of their
-// CPU time (two threads that both worked all along: 0.5); else one thread, retrying all of them
-// after kRetryBlocks blocks.
-constexpr double kMinParallelGain = 0.8;
-constexpr int kRetryBlocks = 8;
-
-double ThreadCpuSeconds() {
-  timespec ts;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-}
-
 // One bad tet's evaluation on the mesh as it was at its block's start (BestOperation's result)
 // and what it depended on besides: the stamps of its vertices and of the apexes of its face
 // neighbours, and the budget's answers.
@@ -204,7 +192,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<int32_t> star;
   SmoothedCandidate smoothed;
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
-  int eval_threads = threads, blocks_alone = 0;
+  GainfulThreads who(threads);  // who evaluates a block (core/parallel/gainful_threads.h)
   std::vector<Evaluation> evals;
   int64_t reused = 0, redone = 0;
   // Composites (costly) only once the single operations have done what they can: after the
@@ -244,9 +232,9 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
       const int64_t block_ops = ops;
       {
         FirstException ex;  // the budget logs allocate
-        const double wall0 = omp_get_wtime();
+        who.BlockStarts();
         double cpu = 0;  // the threads' own CPU seconds in the loop (not their wait at its end)
-#pragma omp parallel num_threads(eval_threads) reduction(+ : cpu)
+#pragma omp parallel num_threads(who.threads()) reduction(+ : cpu)
         {
           const double cpu0 = ThreadCpuSeconds();
 #pragma omp for schedule(dynamic, 4) nowait
@@ -263,16 +251,8 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
           cpu += ThreadCpuSeconds() - cpu0;
         }
         ex.RethrowIfAny();
-        // On a busy machine a thread put aside by the scheduler holds up the block's end: when
-        // the threads did not shorten the loop, the next blocks are evaluated by one thread, and
-        // every kRetryBlocks blocks by all again. (Only who evaluates changes, not what.)
-        const double wall = omp_get_wtime() - wall0;
-        if (eval_threads > 1 && wall > kMinParallelGain * cpu) {
-          eval_threads = 1;
-          blocks_alone = 0;
-        } else if (eval_threads == 1 && threads > 1 && ++blocks_alone >= kRetryBlocks) {
-          eval_threads = threads;
-        }
+        // Only who evaluates changes, not what.
+        who.BlockEnded(cpu);
       }
       for (size_t i = b0; i < b1; ++i) {
         const int32_t t = order[i];
