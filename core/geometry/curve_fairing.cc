@@ -6,8 +6,10 @@
 namespace tetflow {
 
 double MaxDisplacement(const std::vector<Vec3>& before, const std::vector<Vec3>& after) {
-  double m = 0;
-  for (size_t i = 0; i < before.size(); ++i) m = std::max(m, (after[i] - before[i]).squaredNorm());
+  double m = 0;  // a maximum: the same whatever the thread count
+  const int64_t n = int64_t(before.size());
+#pragma omp parallel for schedule(static) reduction(max : m) if (n > 16384)
+  for (int64_t i = 0; i < n; ++i) m = std::max(m, (after[i] - before[i]).squaredNorm());
   return std::sqrt(m);
 }
 

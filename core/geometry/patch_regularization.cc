@@ -55,13 +55,22 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
   int64_t moved = 0, rejected = 0, remembered = 0;
   RefusalMemo memo(ctx);
   constexpr double kEquilateral = 1.5196713713031853;  // 2 / 3^(1/4)
+  std::vector<double> tri_area;
   for (int it = 0; it < iterations; ++it) {
     // Global h per patch: 2 / 3^(1/4) sqrt(A / m), updated every iteration.
     std::vector<double> parea(ctx.iface.patches.size(), 0.0);
     std::vector<int64_t> pcount(ctx.iface.patches.size(), 0);
-    for (size_t t = 0; t < ctx.iface.triangles.size(); ++t) {
+    // The triangles' areas in parallel, summed per patch by one thread in triangle order (the
+    // same rounding at any thread count).
+    const int64_t ntri = int64_t(ctx.iface.triangles.size());
+    tri_area.resize(ntri);
+#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+    for (int64_t t = 0; t < ntri; ++t) {
       const Tri& tr = ctx.iface.triangles[t];
-      parea[ctx.iface.triangle_patch[t]] += 0.5 * (pts[tr[1]] - pts[tr[0]]).cross(pts[tr[2]] - pts[tr[0]]).norm();
+      tri_area[t] = 0.5 * (pts[tr[1]] - pts[tr[0]]).cross(pts[tr[2]] - pts[tr[0]]).norm();
+    }
+    for (int64_t t = 0; t < ntri; ++t) {
+      parea[ctx.iface.triangle_patch[t]] += tri_area[t];
       ++pcount[ctx.iface.triangle_patch[t]];
     }
     FirstException ex;  // the rings allocate: rethrown after the loop (core/parallel/first_exception.h)

@@ -33,7 +33,10 @@ int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>&
     std::vector<Vec3> g(n, Vec3::Zero());
     std::vector<int32_t> vpatch(n, -1);
     std::vector<double> G(np, 0.0);
-    for (size_t v = 0; v < n; ++v) {
+    // Each vertex's gradient in parallel; the per-patch sums G by one thread in vertex order
+    // (the same rounding at any thread count).
+#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+    for (int64_t v = 0; v < int64_t(n); ++v) {
       if (ctx.iface.vertex_class[v] != VertexClass::kSurface) continue;
       auto tris = ctx.tris_of(int32_t(v));
       if (tris.empty()) continue;
@@ -44,8 +47,9 @@ int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>&
       }
       g[v] = s / 6.0;  // oriented out of hi: +g grows hi
       vpatch[v] = ctx.iface.triangle_patch[tris[0]];
-      G[vpatch[v]] += g[v].squaredNorm();
     }
+    for (size_t v = 0; v < n; ++v)
+      if (vpatch[v] >= 0) G[vpatch[v]] += g[v].squaredNorm();
     Eigen::MatrixXd B = Eigen::MatrixXd::Zero(row.size(), np);
     for (size_t p = 0; p < np; ++p) {
       const auto& pa = ctx.iface.patches[p];
