@@ -1,9 +1,13 @@
 #include "core/topology/legality.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 
 #include "core/mesh/orientation.h"
+#include "core/parallel/first_exception.h"
+#include "core/parallel/keyed_sums.h"
 #include "core/quality/tet_quality.h"
 
 namespace tetflow::topology {
@@ -32,18 +36,41 @@ const char* OpName(Op op) {
 }
 
 void VolumeBudget::Init(const MutableMesh& m, double relative) {
+  const int64_t n = m.num_slots();
+  // The labels present, sorted: each thread lists those of its range of slots (one entry per run
+  // of equal labels), sorted and without repeats, and the lists are merged.
+  const int threads = n > 16384 ? std::max(1, omp_get_max_threads()) : 1;
+  std::vector<std::vector<int32_t>> seen(threads);
+  FirstException ex;  // the lists allocate (core/parallel/first_exception.h)
+#pragma omp parallel for schedule(static, 1) num_threads(threads)
+  for (int k = 0; k < threads; ++k) ex.Run([&] {
+    std::vector<int32_t>& l = seen[k];
+    for (int64_t t = n * k / threads; t < n * (k + 1) / threads; ++t)
+      if (m.alive(int32_t(t)) && (l.empty() || l.back() != m.label(int32_t(t)))) l.push_back(m.label(int32_t(t)));
+    std::sort(l.begin(), l.end());
+    l.erase(std::unique(l.begin(), l.end()), l.end());
+  });
+  ex.RethrowIfAny();
   labels_.clear();
-  for (int32_t t = 0; t < m.num_slots(); ++t)
-    if (m.alive(t) && (labels_.empty() || labels_.back() != m.label(t))) labels_.push_back(m.label(t));
+  for (const auto& l : seen) labels_.insert(labels_.end(), l.begin(), l.end());
   std::sort(labels_.begin(), labels_.end());
   labels_.erase(std::unique(labels_.begin(), labels_.end()), labels_.end());
-  std::vector<double> volume(labels_.size(), 0.0);
-  for (int32_t t = 0; t < m.num_slots(); ++t) {
+  // Each label's volume, its tets' signed volumes summed in slot order (the budget is a fraction
+  // of it, so its rounding decides operations): the volumes in parallel, each label's sum by one
+  // thread (core/parallel/keyed_sums.h), the same at any thread count.
+  std::vector<int32_t> key(n);
+  std::vector<double> tet_volume(n);
+#pragma omp parallel for schedule(static) if (n > 16384)
+  for (int64_t i = 0; i < n; ++i) {
+    const int32_t t = int32_t(i);
+    key[i] = -1;
     if (!m.alive(t)) continue;
     const Tet& v = m.tet(t);
     const auto& p = m.points();
-    volume[Index(m.label(t))] += SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
+    key[i] = Index(m.label(t));
+    tet_volume[i] = SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
   }
+  const std::vector<double> volume = KeyedSumsInOrder(key.data(), tet_volume.data(), n, int32_t(labels_.size()));
   budget_.resize(volume.size());
   for (size_t i = 0; i < volume.size(); ++i) budget_[i] = relative * std::abs(volume[i]);
   net_.assign(volume.size(), 0.0);

@@ -87,8 +87,10 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   m.Compact(mesh, neighbors_out);
   report.counters["ms_compact"] = ms(t0);
   report.counters["tets_after"] = static_cast<int64_t>(mesh.tets.size());
-  for (int32_t l : mesh.labels)
-    if (!report.volume_change.count(l)) report.volume_change[l] = budget.net_change(l);
+  // One look-up per run of equal labels.
+  for (size_t t = 0; t < mesh.labels.size(); ++t)
+    if (t == 0 || mesh.labels[t] != mesh.labels[t - 1])
+      if (!report.volume_change.count(mesh.labels[t])) report.volume_change[mesh.labels[t]] = budget.net_change(mesh.labels[t]);
   if (!s.ok()) return s;
   return report;
 }
