@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 
+#include "core/refinement/cavity.h"
 #include "core/refinement/vertex_operation.h"
 #include "core/topology/vertex_placement.h"
 
@@ -17,14 +18,9 @@ using topology::NewTetQuality;
 // rarely exceed a dozen tets).
 constexpr int kMaxGrowth = 12;
 
-struct Face {
-  int32_t tet;  // the cavity tet it belongs to
-  int local;    // its local index there (the face opposite that vertex)
-  int at = 0;   // that tet's position in the cavity
-};
+}  // namespace
 
-// The cone tet of `f` with the new vertex nv: f's tet with the opposite vertex replaced.
-Tet Cone(const MutableMesh& m, const Face& f, int32_t nv) {
+Tet Cone(const MutableMesh& m, const CavityFace& f, int32_t nv) {
   Tet t = m.tet(f.tet);
   t[f.local] = nv;
   return t;
@@ -36,9 +32,8 @@ std::array<int32_t, 3> SortedFace(const Tet& t, int local) {
   return k;
 }
 
-// The boundary faces of cavity `cav` except `skip` (a split face on the exterior).
-void Boundary(const MutableMesh& m, const std::vector<int32_t>& cav, std::vector<Face>* out,
-              const std::array<int32_t, 3>* skip) {
+void CavityBoundary(const MutableMesh& m, const std::vector<int32_t>& cav,
+                    std::vector<CavityFace>* out, const std::array<int32_t, 3>* skip) {
   out->clear();
   for (size_t i = 0; i < cav.size(); ++i) {
     const int32_t t = cav[i];
@@ -51,11 +46,7 @@ void Boundary(const MutableMesh& m, const std::vector<int32_t>& cav, std::vector
   }
 }
 
-// Whether the cone over `faces` from a new vertex gives back the cavity's region with its
-// interfaces: the faces form a closed surface of genus 0 (every edge in two faces, V - E + F = 2,
-// or an open disc around `split` when it was skipped), every cavity vertex lies on it, and two
-// faces of different labels meet only along an edge of the split face (`split`, when given).
-bool ConeIsSound(const MutableMesh& m, const std::vector<int32_t>& cav, const std::vector<Face>& faces,
+bool ConeIsSound(const MutableMesh& m, const std::vector<int32_t>& cav, const std::vector<CavityFace>& faces,
                  const std::array<int32_t, 3>* split, bool split_skipped) {
   // Sorted flat lists, not hash maps: a failed allocation leaves a std::vector as it was
   // (absl 20220623's maps then free a bad pointer), so std::bad_alloc fails the job alone.
@@ -63,7 +54,7 @@ bool ConeIsSound(const MutableMesh& m, const std::vector<int32_t>& cav, const st
   std::vector<int32_t> verts;
   edges.reserve(faces.size() * 3);
   verts.reserve(faces.size() * 3);
-  for (const Face& f : faces) {
+  for (const CavityFace& f : faces) {
     const Tet& t = m.tet(f.tet);
     const int32_t l = m.label(f.tet);
     for (int k = 0; k < 3; ++k) {
@@ -101,10 +92,12 @@ bool ConeIsSound(const MutableMesh& m, const std::vector<int32_t>& cav, const st
   return chi == (split_skipped ? 1 : 2);
 }
 
+namespace {
+
 // The worst cone tet over `faces` and its position. A face's cone is the same while the cavity
 // grows around it (the vertex stays at its start): `known` keeps it per cavity tet and face
 // (NaN: not computed yet).
-double WorstCone(const MutableMesh& m, const std::vector<Face>& faces, int32_t nv,
+double WorstCone(const MutableMesh& m, const std::vector<CavityFace>& faces, int32_t nv,
                  std::vector<std::array<double, 4>>& known, int* worst) {
   double q = 2e300;
   for (size_t i = 0; i < faces.size(); ++i) {
@@ -148,7 +141,7 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
   }
   const int32_t nv = BeginTrial(ctx, m, start);
   if (nv < 0) return false;
-  std::vector<Face> faces;
+  std::vector<CavityFace> faces;
   const std::array<int32_t, 3>* split_ptr = face >= 0 ? &split : nullptr;
   const std::array<int32_t, 3>* skip_ptr = skip_split ? &split : nullptr;
   std::vector<int32_t> best_cav;
@@ -156,7 +149,7 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
   std::vector<std::array<double, 4>> known;
   double best_q = kRefused;
   for (int g = 0; g <= kMaxGrowth; ++g) {
-    Boundary(m, cav, &faces, skip_ptr);
+    CavityBoundary(m, cav, &faces, skip_ptr);
     known.resize(cav.size(), {kUnknown, kUnknown, kUnknown, kUnknown});
     int worst = 0;
     const double q = WorstCone(m, faces, nv, known, &worst);
@@ -168,7 +161,7 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
       best_cav = cav;
     }
     // Grow across the worst face, within its tet's label and not through an interface.
-    const Face& wf = faces[worst];
+    const CavityFace& wf = faces[worst];
     const int32_t n = m.neighbor(wf.tet, wf.local);
     if (n == kNoTet || m.label(n) != m.label(wf.tet)) break;
     bool joins_other_label = false;
@@ -185,10 +178,10 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
     EndTrial(ctx, m);
     return false;
   }
-  Boundary(m, best_cav, &faces, skip_ptr);
+  CavityBoundary(m, best_cav, &faces, skip_ptr);
   c->new_tets.clear();
   c->new_labels.clear();
-  for (const Face& f : faces) {
+  for (const CavityFace& f : faces) {
     c->new_tets.push_back(Cone(m, f, nv));
     c->new_labels.push_back(m.label(f.tet));
   }

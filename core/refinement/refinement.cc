@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include <omp.h>
 
@@ -11,6 +12,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/parallel/first_exception.h"
+#include "core/quality/tet_quality.h"
 #include "core/refinement/vertex_operation.h"
 #include "core/topology/edge_ring.h"
 #include "core/topology/legality.h"
@@ -276,6 +278,58 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     return true;
   };
 
+  // Applies a vertex operation (evaluated against the mesh as it is, if `evaluated_now`; else in
+  // a batch, naming its thread's trial slot) and keeps the vertex records and curve edges.
+  auto apply_vertex_op = [&](VertexCandidate& c, bool evaluated_now) -> absl::Status {
+    if (c.op != VertexOp::kContraction) {
+      // An evaluation in a batch named its thread's trial slot: the vertex is the next one.
+      const int32_t nv = m.AddVertex(c.point);
+      if (nv < 0 || (evaluated_now && c.vertex != nv))
+        return absl::InternalError("refinement: the inserted vertex changed index");
+      if (c.vertex != nv) {
+        for (Tet& nt : c.new_tets)
+          for (int32_t& x : nt)
+            if (x == c.vertex) x = nv;
+        c.vertex = nv;
+      }
+    }
+    touched(c.old_tets.data(), int(c.old_tets.size()));
+    absl::Status s = m.Replace(c.old_tets.data(), int(c.old_tets.size()), c.new_tets.data(),
+                               c.new_labels.data(), int(c.new_tets.size()), slots.data());
+    fresh(int(c.new_tets.size()));
+    if (!s.ok()) {
+      if (c.op != VertexOp::kContraction) m.RemoveLastVertex();
+      return absl::InternalError(
+          absl::StrCat("refinement: ", refinement::VertexOpName(c.op, c.cls), ": ", s.message()));
+    }
+    if (c.op == VertexOp::kContraction) {
+      // v's curve edges go to the target; the contracted edge is gone.
+      if (c.cls == VertexClass::kCurve) {
+        std::vector<uint64_t> moved;
+        for (const Tet& nt : c.new_tets)
+          for (int32_t x : nt)
+            if (x != c.target && iface.is_curve_edge(c.vertex, x)) moved.push_back(EdgeKey(x, c.target));
+        for (const Tet& ot : c.new_tets)
+          for (int32_t x : ot) iface.curve_edges.erase(EdgeKey(c.vertex, x));
+        iface.curve_edges.erase(EdgeKey(c.vertex, c.target));
+        for (uint64_t k : moved) iface.curve_edges.insert(k);
+      }
+      for (auto [l, dv] : c.volume_delta) budget.Apply(l, dv);
+      --in_use;
+    } else {
+      iface.vertex_class.push_back(c.cls);
+      records.PushCopyOf(c.parent, c.cls);
+      if (c.cls == VertexClass::kCurve) {
+        iface.curve_edges.erase(EdgeKey(c.split_a, c.split_b));
+        iface.curve_edges.insert(EdgeKey(c.split_a, c.vertex));
+        iface.curve_edges.insert(EdgeKey(c.vertex, c.split_b));
+      }
+      ++in_use;
+    }
+    ++counters[refinement::VertexOpName(c.op, c.cls)];
+    return absl::OkStatus();
+  };
+
   // Bad tets are taken in batches of kBatch, in the serial order. The batch's tets are first
   // evaluated side by side against the mesh as it is; then, one at a time in the order, an
   // evaluation is applied if what it replaces is still there unchanged, and redone otherwise
@@ -404,60 +458,51 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
           ++done;
           continue;
         }
-        VertexCandidate& c = e->vc;
-        if (c.op != VertexOp::kContraction) {
-          // An evaluation in a batch named its thread's trial slot: the vertex is the next one.
-          const int32_t nv = m.AddVertex(c.point);
-          if (nv < 0 || (e == &now && c.vertex != nv)) {
-            status = absl::InternalError("refinement: the inserted vertex changed index");
-            break;
-          }
-          if (c.vertex != nv) {
-            for (Tet& nt : c.new_tets)
-              for (int32_t& x : nt)
-                if (x == c.vertex) x = nv;
-            c.vertex = nv;
-          }
-        }
-        touched(c.old_tets.data(), int(c.old_tets.size()));
-        absl::Status s = m.Replace(c.old_tets.data(), int(c.old_tets.size()), c.new_tets.data(),
-                                   c.new_labels.data(), int(c.new_tets.size()), slots.data());
-        fresh(int(c.new_tets.size()));
-        if (!s.ok()) {
-          if (c.op != VertexOp::kContraction) m.RemoveLastVertex();
-          status = absl::InternalError(
-              absl::StrCat("refinement: ", refinement::VertexOpName(c.op, c.cls), ": ", s.message()));
-          break;
-        }
-        if (c.op == VertexOp::kContraction) {
-          // v's curve edges go to the target; the contracted edge is gone.
-          if (c.cls == VertexClass::kCurve) {
-            std::vector<uint64_t> moved;
-            for (const Tet& nt : c.new_tets)
-              for (int32_t x : nt)
-                if (x != c.target && iface.is_curve_edge(c.vertex, x)) moved.push_back(EdgeKey(x, c.target));
-            for (const Tet& ot : c.new_tets)
-              for (int32_t x : ot) iface.curve_edges.erase(EdgeKey(c.vertex, x));
-            iface.curve_edges.erase(EdgeKey(c.vertex, c.target));
-            for (uint64_t k : moved) iface.curve_edges.insert(k);
-          }
-          for (auto [l, dv] : c.volume_delta) budget.Apply(l, dv);
-          --in_use;
-        } else {
-          iface.vertex_class.push_back(c.cls);
-          records.PushCopyOf(c.parent, c.cls);
-          if (c.cls == VertexClass::kCurve) {
-            iface.curve_edges.erase(EdgeKey(c.split_a, c.split_b));
-            iface.curve_edges.insert(EdgeKey(c.split_a, c.vertex));
-            iface.curve_edges.insert(EdgeKey(c.vertex, c.split_b));
-          }
-          ++in_use;
-        }
-        ++counters[refinement::VertexOpName(c.op, c.cls)];
+        status = apply_vertex_op(e->vc, e == &now);
+        if (!status.ok()) break;
         ++done;
       }
     }
     if (done == 0) break;
+  }
+  // Wedge division for the tets the passes left over 140 deg or under Q 0.3 (few: serial, and
+  // its costly cavity search only for them), worst first.
+  if (status.ok() && options.wedge_division && options.insertion) {
+    const double max_angle = 140.0 * M_PI / 180.0;
+    auto misses = [&](int32_t t) {
+      if (!m.alive(t) || !(m.quality(t) < options.insertion_threshold)) return false;
+      const Tet& v = m.tet(t);
+      const auto& p = m.points();
+      return LiuJoeQ(p[v[0]], p[v[1]], p[v[2]], p[v[3]]) < topology::kTargetQ ||
+             DihedralMinMax(p[v[0]], p[v[1]], p[v[2]], p[v[3]]).max > max_angle;
+    };
+    order.clear();
+    for (int32_t t = 0; t < m.num_slots(); ++t)
+      if (misses(t)) order.push_back(t);
+    std::sort(order.begin(), order.end(), [&](int32_t x, int32_t y) {
+      return m.quality(x) < m.quality(y) || (m.quality(x) == m.quality(y) && x < y);
+    });
+    counters["wedge_candidates"] = int64_t(order.size());
+    const auto wedge_t0 = std::chrono::steady_clock::now();
+    refinement::VertexOpContext& wctx = evaluators[0].vctx;
+    VertexCandidate c;
+    for (int32_t t : order) {
+      if (in_use >= options.max_vertices) break;
+      if ((attempts++ & 31) == 0 && cancelled && cancelled()) {
+        status = absl::CancelledError("refinement: cancelled in wedge division");
+        break;
+      }
+      if (!misses(t)) continue;  // replaced, or its slot reused, by an earlier division
+      wctx.allow_insertion = true;
+      wctx.bound = m.quality(t) + kMargin;
+      if (!refinement::EvalWedgeDivision(wctx, m, t, kMargin, &c)) continue;
+      status = apply_vertex_op(c, true);
+      if (!status.ok()) break;
+      ++counters["wedge_divisions"];
+    }
+    counters["ms_wedge"] = std::chrono::duration_cast<std::chrono::milliseconds>(
+                               std::chrono::steady_clock::now() - wedge_t0)
+                               .count();
   }
   counters["cpu_ms_sweeps"] = (CpuMicros() - cpu0) / 1000;
   counters["attempts"] = attempts;

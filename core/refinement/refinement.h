@@ -51,6 +51,9 @@ struct RefineOptions {
   bool cavity_insertion = true;      // also insertion into grown cavities (Stellar)
   bool contraction = true;
   bool interface_operations = true;  // insert and contract on interfaces and the boundary too
+  // After the passes, wedge division (refinement::EvalWedgeDivision) for each tet still over
+  // 140 deg or under Q 0.3, worst first.
+  bool wedge_division = true;
   TopologyOptions flips;             // the flips' legality settings and the volume budget
   // Threads that evaluate bad tets side by side (0: OpenMP's default). The result does not
   // depend on it (RefineMesh).

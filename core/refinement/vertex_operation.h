@@ -106,6 +106,18 @@ bool EvalFaceSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int fa
 bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, int face,
                          VertexCandidate* c);
 
+// Divides the material wedge at the edge (a, b) of tet t's largest dihedral angle with a new
+// vertex joined to it (wedge_division.cc): the split of the opposite edge, or an insertion into
+// the best cavity of t's label of up to 10 tets found by a beam search (interior new vertex at
+// its max-min position). Where t is the only tet of its label at an edge whose angle is below 25 deg
+// (an input wedge, which bounds t's measure whatever is done), only the opposite edge's split
+// keeps that wedge: it is judged by the targets measure with that angle as the smallest-angle
+// target, and wanted when it raises that by `margin` and no new tet's targets measure falls below
+// t's. Otherwise the candidate must beat ctx.bound. For the tets the sweep leaves (costly: about
+// 50 max-min placements).
+bool EvalWedgeDivision(const VertexOpContext& ctx, MutableMesh& m, int32_t t, double margin,
+                       VertexCandidate* c);
+
 // Contracts edge (v, target): v is removed and its tets not containing the edge join `target`
 // (the tets containing the edge go). Interior v: anywhere; surface v: onto a vertex of its
 // patch, the interface triangles renamed; curve v: along its curve; fixed: never. Refused

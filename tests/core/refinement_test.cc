@@ -12,6 +12,7 @@
 #include "core/mesh/example_meshes.h"
 #include "core/mesh/orientation.h"
 #include "core/pipeline/pipeline.h"
+#include "core/quality/tet_quality.h"
 #include "core/refinement/refinement.h"
 #include "core/refinement/vertex_operation.h"
 #include "core/topology/edge_ring.h"
@@ -205,6 +206,81 @@ TEST(Refinement, ContractionRefusesToLeaveTheClassAndNeverTakesACorner) {
   // With the interface far from the input (near_input refusing), it is refused.
   s->ctx.near_input = [](int32_t, const Vec3&) { return false; };
   EXPECT_FALSE(refinement::EvalContraction(s->ctx, s->m, seed(surface, on_patch), surface, on_patch, &c));
+}
+
+// A flat tet (a, b, c, d) of label 1 that is the only tet of its label at edge (a, b): its faces
+// there border two tets of label 2, so label 1's wedge at (a, b) is the tet's own angle,
+// 2 atan(1 / h) (over 140 deg for h < 0.36). Beyond its other faces label 1 goes on (two tets
+// with apex e), so (c, d) runs through label 1. Tets oriented positive.
+SegmentedMesh WedgeMesh(double h, const Vec3& e) {
+  SegmentedMesh m;
+  m.points = {{-1, 0, 0}, {1, 0, 0}, {0, 1, h}, {0, -1, h}, e, {0, 0, -1}};
+  enum { a, b, c, d, ee, q };
+  m.tets = {{a, b, c, d}, {a, c, d, ee}, {b, c, d, ee}, {a, b, d, q}, {a, b, q, c}};
+  m.labels = {1, 1, 1, 2, 2};
+  for (Tet& t : m.tets)
+    if (Orient3d(m.points[t[0]], m.points[t[1]], m.points[t[2]], m.points[t[3]]) < 0)
+      std::swap(t[2], t[3]);
+  return m;
+}
+
+// Label l's tets at edge (a, b) and the largest of their dihedral angles there (degrees).
+std::pair<int, double> WedgeAt(const SegmentedMesh& m, int32_t a, int32_t b, int32_t l) {
+  int n = 0;
+  double largest = 0;
+  for (size_t t = 0; t < m.tets.size(); ++t) {
+    const Tet& x = m.tets[t];
+    if (m.labels[t] != l) continue;
+    for (int k = 0; k < 6; ++k) {
+      const int32_t u = x[kTetEdges[k][0]], v = x[kTetEdges[k][1]];
+      if (!((u == a && v == b) || (u == b && v == a))) continue;
+      const auto angle = DihedralAngles(m.points[x[0]], m.points[x[1]], m.points[x[2]], m.points[x[3]]);
+      ++n;
+      largest = std::max(largest, angle[k] * 180 / M_PI);
+    }
+  }
+  return {n, largest};
+}
+
+TEST(Refinement, WedgeDivisionDividesTheWedgeKeepingLabelsAndVolumes) {
+  // Several shapes of the wedge and of the material beyond it.
+  for (double h : {0.2, 0.3}) {
+    for (const Vec3& e : {Vec3(0, 0, 1), Vec3(0.2, 0.1, 1.4)}) {
+      SCOPED_TRACE(::testing::Message() << "h " << h << " e " << e.transpose());
+      const SegmentedMesh input = WedgeMesh(h, e);
+      auto s = MakeSetup(input);
+      const auto [n0, angle0] = WedgeAt(input, 0, 1, 1);
+      ASSERT_EQ(n0, 1);
+      ASSERT_GT(angle0, 140.0);
+      int32_t t = -1;
+      for (int32_t x = 0; x < s->m.num_slots(); ++x)
+        if (s->m.label(x) == 1 && LocalIndex(s->m.tet(x), 0) >= 0 && LocalIndex(s->m.tet(x), 1) >= 0) t = x;
+      ASSERT_GE(t, 0);
+      const double q0 = s->m.quality(t);
+      // Sliding (a, b) or splitting it on the interface would leave the wedge: only a vertex
+      // inside label 1 joined to (a, b) divides it.
+      VertexCandidate c;
+      s->ctx.bound = q0 + 1e-4;
+      ASSERT_TRUE(refinement::EvalWedgeDivision(s->ctx, s->m, t, 1e-4, &c));
+      EXPECT_GT(c.min_q, q0);
+      EXPECT_EQ(c.cls, VertexClass::kInterior);
+      for (int32_t l : c.new_labels) EXPECT_EQ(l, 1);
+      Apply(*s, c);
+      SegmentedMesh out = s->mesh;
+      s->m.Compact(out);
+      EXPECT_EQ(out.points.size(), input.points.size() + 1);
+      EXPECT_EQ(NotPositive(out), 0);
+      const auto [n1, angle1] = WedgeAt(out, 0, 1, 1);
+      EXPECT_GE(n1, 2);             // the wedge is divided ...
+      EXPECT_LT(angle1, angle0 - 1.0);  // ... and its largest part is smaller
+      EXPECT_EQ(WedgeAt(out, 0, 1, 2).first, 2);  // label 2 keeps its tets there
+      const auto vol0 = Volumes(input), vol1 = Volumes(out);
+      for (auto [l, v] : vol0) EXPECT_NEAR(vol1.at(l), v, 1e-12) << "label " << l;
+      const auto area0 = PairAreas(input), area1 = PairAreas(out);
+      ASSERT_EQ(area1.size(), area0.size());
+      for (auto [pair, area] : area0) EXPECT_NEAR(area1.at(pair), area, 1e-12);
+    }
+  }
 }
 
 TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
