@@ -9,6 +9,8 @@
 
 #include "absl/strings/str_cat.h"
 #include "core/mesh/cancellable_setup.h"
+#include "core/parallel/first_exception.h"
+#include "core/parallel/sorted_in_parallel.h"
 
 namespace tetflow {
 namespace {
@@ -48,11 +50,12 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
   const int32_t nt = int32_t(s.triangles.size());
 
   // Edge -> triangles, as a sorted flat list of (edge key, triangle).
-  std::vector<std::pair<uint64_t, int32_t>> et;
-  et.reserve(size_t(nt) * 3);
+  // The pairs are distinct (one per triangle and edge): sorted in parallel, the same sequence.
+  std::vector<std::pair<uint64_t, int32_t>> et(size_t(nt) * 3);
+#pragma omp parallel for schedule(static) if (nt > 16384)
   for (int32_t t = 0; t < nt; ++t)
-    for (int k = 0; k < 3; ++k) et.emplace_back(EdgeKey(s.triangles[t][k], s.triangles[t][(k + 1) % 3]), t);
-  std::sort(et.begin(), et.end());
+    for (int k = 0; k < 3; ++k) et[size_t(t) * 3 + k] = {EdgeKey(s.triangles[t][k], s.triangles[t][(k + 1) % 3]), t};
+  SortInParallel(et);
   if (stop()) return kCancelled();
 
   // Patches: triangles of one label pair connected across edges with exactly two interface
@@ -259,14 +262,21 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
   s.vertex_class.assign(num_points, VertexClass::kInterior);
   s.vertex_patch.assign(num_points, -1);
   s.vertex_curve.assign(num_points, -1);
-  for (size_t v = 0; v < num_points; ++v) {
-    if ((v & 0xffff) == 0 && stop()) return kCancelled();
+  // Each vertex's class depends only on its own rows: the vertices are classified in parallel
+  // (cancellation is polled before and after: only this thread may call it).
+  if (stop()) return kCancelled();
+  FirstException ex;  // the per-vertex lists allocate (core/parallel/first_exception.h)
+#pragma omp parallel for schedule(dynamic, 256) if (num_points > 16384)
+  for (int64_t vi = 0; vi < int64_t(num_points); ++vi) ex.Run([&] {
+    const size_t v = size_t(vi);
     const int64_t t0 = toff[v], t1 = toff[v + 1];
-    if (t0 == t1) continue;  // no interface triangle: interior
+    if (t0 == t1) return;  // no interface triangle: interior
     const int64_t ncurve = coff[v + 1] - coff[v];
     // Labels that the vertex may touch: those of its patches.
-    std::vector<int32_t> plabels;
-    std::vector<int32_t> vpatches;
+    thread_local std::vector<int32_t> plabels;
+    thread_local std::vector<int32_t> vpatches;
+    plabels.clear();
+    vpatches.clear();
     for (int64_t k = t0; k < t1; ++k) {
       plabels.push_back(s.triangle_labels[vtri[k]][0]);
       plabels.push_back(s.triangle_labels[vtri[k]][1]);
@@ -326,7 +336,8 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceFromTriangles(
       c = VertexClass::kFixed;
     }
     s.vertex_class[v] = c;
-  }
+  });
+  ex.RethrowIfAny();
 
   if (stop()) return kCancelled();
   // Curves: walk from every fixed vertex along its curve edges, then close the loops left.
@@ -378,22 +389,45 @@ absl::StatusOr<InterfaceStructure> BuildInterfaceStructure(const SegmentedMesh& 
   if (neighbors.size() != mesh.tets.size())
     return absl::InvalidArgumentError(absl::StrCat("BuildInterfaceStructure: ", neighbors.size(),
                                                    " neighbour rows for ", mesh.tets.size(), " tets"));
+  // The interface faces in tet order: each block of tets lists its own in parallel, and the
+  // lists are joined in block order.
+  const int64_t nt = int64_t(mesh.tets.size());
+  constexpr int64_t kBlock = 16384;
+  const int64_t nblocks = (nt + kBlock - 1) / kBlock;
+  std::vector<std::vector<int64_t>> faces(nblocks);  // per block: 4 * tet + face
+  if (cancelled && cancelled()) return absl::CancelledError("BuildInterfaceStructure: cancelled");
+  {
+    FirstException ex;  // the lists allocate (core/parallel/first_exception.h)
+#pragma omp parallel for schedule(dynamic, 1) if (nblocks > 1)
+    for (int64_t b = 0; b < nblocks; ++b) ex.Run([&] {
+      for (int64_t t = b * kBlock; t < std::min(nt, (b + 1) * kBlock); ++t) {
+        const int32_t l = mesh.labels[t];
+        for (int f = 0; f < 4; ++f) {
+          const int32_t nb = neighbors[t][f];
+          const int32_t ln = nb == kNoTet ? 0 : mesh.labels[nb];
+          if (ln < l) faces[b].push_back(4 * t + f);  // from the hi side only (not inside a label)
+        }
+      }
+    });
+    ex.RethrowIfAny();
+  }
+  if (cancelled && cancelled()) return absl::CancelledError("BuildInterfaceStructure: cancelled");
+  size_t count = 0;
+  for (const auto& f : faces) count += f.size();
   std::vector<Tri> tris;
   std::vector<std::array<int32_t, 2>> pairs;
   std::vector<int32_t> ttet;
-  for (size_t t = 0; t < mesh.tets.size(); ++t) {
-    if ((t & 0xfffff) == 0 && cancelled && cancelled())
-      return absl::CancelledError("BuildInterfaceStructure: cancelled");
-    const int32_t l = mesh.labels[t];
-    for (int f = 0; f < 4; ++f) {
+  tris.reserve(count), pairs.reserve(count), ttet.reserve(count);
+  for (auto& list : faces) {
+    for (int64_t code : list) {
+      const int32_t t = int32_t(code >> 2), f = int32_t(code & 3);
       const int32_t nb = neighbors[t][f];
-      const int32_t ln = nb == kNoTet ? 0 : mesh.labels[nb];
-      if (ln >= l) continue;  // emitted from the hi side only (and not at all inside a label)
       const Tet& tv = mesh.tets[t];
       tris.push_back({tv[kTetFaces[f][0]], tv[kTetFaces[f][1]], tv[kTetFaces[f][2]]});
-      pairs.push_back({ln, l});
-      ttet.push_back(int32_t(t));
+      pairs.push_back({nb == kNoTet ? 0 : mesh.labels[nb], mesh.labels[t]});
+      ttet.push_back(t);
     }
+    std::vector<int64_t>().swap(list);
   }
   if (cancelled && cancelled()) return absl::CancelledError("BuildInterfaceStructure: cancelled");
   auto vt = BuildVertexTets(mesh, cancelled);
