@@ -1,6 +1,6 @@
 // The engine's parallel sums and tables give the serial loop's result bit for bit at any thread
 // count: the label volumes (summed in tet order per label), the interface triangle figures, the
-// vertex->tets rows and KeyedSumsInOrder. A 24^3 grid (82 944 tets) is large enough for every
+// vertex->tets rows, KeyedSumsInOrder and SortInParallel. A 24^3 grid (82 944 tets) is large enough for every
 // loop to run in parallel; labels are shuffled so that runs of equal labels are short.
 #include <gtest/gtest.h>
 #include <omp.h>
@@ -15,6 +15,7 @@
 #include "core/geometry/triangle_figures.h"
 #include "core/mesh/adjacency.h"
 #include "core/parallel/keyed_sums.h"
+#include "core/parallel/sorted_in_parallel.h"
 #include "core/quality/tet_quality.h"
 #include "support/test_support.h"
 
@@ -115,6 +116,21 @@ TEST(ParallelSums, VertexTetRowsAreInTetOrderAtAnyThreadCount) {
       const auto row = vt.of(int32_t(v));
       ASSERT_EQ(std::vector<int32_t>(row.begin(), row.end()), rows[v]) << "vertex " << v << ", " << threads << " threads";
     }
+  }
+}
+
+TEST(ParallelSums, SortInParallelIsStdSort) {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<uint64_t> key(0, 5000);  // many equal keys: the second member decides
+  std::vector<std::pair<uint64_t, int32_t>> v(200000);
+  for (size_t i = 0; i < v.size(); ++i) v[i] = {key(rng), int32_t(i)};
+  std::vector<std::pair<uint64_t, int32_t>> sorted = v;
+  std::sort(sorted.begin(), sorted.end());
+  for (int threads : {1, 2, 3, 5}) {
+    Threads scope(threads);
+    std::vector<std::pair<uint64_t, int32_t>> w = v;
+    SortInParallel(w);
+    EXPECT_EQ(w, sorted) << threads << " threads";
   }
 }
 
