@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <array>
-#include <atomic>
 #include <cmath>
 #include <limits>
 
@@ -354,47 +353,36 @@ std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& m) {
   std::map<int32_t, double> v;
   if (n == 0) return v;
   // Each tet's signed volume, (b - a) . ((c - a) x (d - a)) / 6, in parallel (the scattered point
-  // reads are the dear part), with its label's dense index; then each label's volumes are summed
-  // in tet order by one thread (core/parallel/keyed_sums.h): the same rounding as a serial loop,
-  // whatever the thread count. Allocated first: the loops' bodies cannot throw.
+  // reads are the dear part); then each label's volumes are summed in tet order by one thread
+  // (core/parallel/keyed_sums.h): the same rounding as a serial loop, whatever the thread count.
+  // Allocated first: the loop's body cannot throw.
+  std::vector<double> tet_volume(n);
   int32_t lo = m.labels[0], hi = m.labels[0];
 #pragma omp parallel for schedule(static) reduction(min : lo) reduction(max : hi) if (n > 16384)
-  for (int64_t t = 0; t < n; ++t) lo = std::min(lo, m.labels[t]), hi = std::max(hi, m.labels[t]);
-  // Dense indices through a table over [lo, hi] (segmentation labels span a small range); a wide
-  // range falls back to one map look-up per run of equal labels.
-  constexpr int64_t kMaxTable = int64_t{1} << 20;
-  if (int64_t(hi) - int64_t(lo) >= kMaxTable) {
-    double* sum = nullptr;
-    int32_t label = 0;
-    for (int64_t t = 0; t < n; ++t) {
-      const Tet& tv = m.tets[t];
-      if (sum == nullptr || m.labels[t] != label) label = m.labels[t], sum = &v[label];
-      *sum += (m.points[tv[1]] - m.points[tv[0]])
-                  .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
-              6.0;
-    }
-    return v;
-  }
-  std::vector<char> present(size_t(hi - lo) + 1, 0);
-  std::vector<double> tet_volume(n);
-#pragma omp parallel for schedule(static) if (n > 16384)
   for (int64_t t = 0; t < n; ++t) {
     const Tet& tv = m.tets[t];
     tet_volume[t] = (m.points[tv[1]] - m.points[tv[0]])
                         .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
                     6.0;
-    // Threads may set the same flag: relaxed atomic stores of the same value.
-    std::atomic_ref<char>(present[m.labels[t] - lo]).store(1, std::memory_order_relaxed);
+    lo = std::min(lo, m.labels[t]), hi = std::max(hi, m.labels[t]);
   }
-  std::vector<int32_t> index(present.size(), -1);
-  std::vector<int32_t> label_of;
-  for (size_t k = 0; k < present.size(); ++k)
-    if (present[k]) index[k] = int32_t(label_of.size()), label_of.push_back(int32_t(k) + lo);
-  std::vector<int32_t> key(n);
-#pragma omp parallel for schedule(static) if (n > 16384)
-  for (int64_t t = 0; t < n; ++t) key[t] = index[m.labels[t] - lo];
-  const std::vector<double> sum = KeyedSumsInOrder(key.data(), tet_volume.data(), n, int32_t(label_of.size()));
-  for (size_t l = 0; l < label_of.size(); ++l) v.emplace(label_of[l], sum[l]);
+  // Keyed by label - lo (segmentation labels span a small range); a wide range falls back to one
+  // map look-up per run of equal labels.
+  constexpr int64_t kMaxKeys = int64_t{1} << 20;
+  if (int64_t(hi) - int64_t(lo) >= kMaxKeys) {
+    double* sum = nullptr;
+    int32_t label = 0;
+    for (int64_t t = 0; t < n; ++t) {
+      if (sum == nullptr || m.labels[t] != label) label = m.labels[t], sum = &v[label];
+      *sum += tet_volume[t];
+    }
+    return v;
+  }
+  std::vector<char> present;
+  const std::vector<double> sum = KeyedSumsInOrder([&](int64_t t) { return m.labels[t] - lo; }, tet_volume.data(),
+                                                   n, hi - lo + 1, &present);
+  for (int32_t k = 0; k <= hi - lo; ++k)
+    if (present[k]) v.emplace(lo + k, sum[k]);
   return v;
 }
 

@@ -58,19 +58,18 @@ void VolumeBudget::Init(const MutableMesh& m, double relative) {
   // Each label's volume, its tets' signed volumes summed in slot order (the budget is a fraction
   // of it, so its rounding decides operations): the volumes in parallel, each label's sum by one
   // thread (core/parallel/keyed_sums.h), the same at any thread count.
-  std::vector<int32_t> key(n);
   std::vector<double> tet_volume(n);
 #pragma omp parallel for schedule(static) if (n > 16384)
   for (int64_t i = 0; i < n; ++i) {
     const int32_t t = int32_t(i);
-    key[i] = -1;
     if (!m.alive(t)) continue;
     const Tet& v = m.tet(t);
     const auto& p = m.points();
-    key[i] = Index(m.label(t));
     tet_volume[i] = SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
   }
-  const std::vector<double> volume = KeyedSumsInOrder(key.data(), tet_volume.data(), n, int32_t(labels_.size()));
+  const std::vector<double> volume = KeyedSumsInOrder(
+      [&](int64_t i) { return m.alive(int32_t(i)) ? Index(m.label(int32_t(i))) : -1; }, tet_volume.data(), n,
+      int32_t(labels_.size()));
   budget_.resize(volume.size());
   for (size_t i = 0; i < volume.size(); ++i) budget_[i] = relative * std::abs(volume[i]);
   net_.assign(volume.size(), 0.0);

@@ -69,7 +69,7 @@ TEST(ParallelSums, KeyedSumsAreInIndexOrder) {
   }
   for (int threads : {1, 2, 3}) {
     Threads scope(threads);
-    const auto s = KeyedSumsInOrder(k.data(), x.data(), n, 5);
+    const auto s = KeyedSumsInOrder([&](int64_t i) { return k[i]; }, x.data(), n, 5);
     for (int j = 0; j < 5; ++j) EXPECT_TRUE(SameBits(s[j], serial[j])) << "key " << j << ", " << threads << " threads";
   }
 }
