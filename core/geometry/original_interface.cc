@@ -54,13 +54,17 @@ OriginalInterface::OriginalInterface(const std::vector<Vec3>& points, const Inte
   // distance, padded by 1e-9 of the coordinates' magnitude so that a skipped triangle is
   // farther than the best by more than any rounding of the distances compared) and patch; per
   // triangle, its corners' indices and positions in one record.
+  // (Both loops fill independent records: in parallel.)
   tri_.resize(triangles_.size());
-  for (size_t t = 0; t < triangles_.size(); ++t) {
+  const int64_t ntri = int64_t(triangles_.size()), nfan = int64_t(vtri_.size());
+#pragma omp parallel for schedule(static) if (ntri > 16384)
+  for (int64_t t = 0; t < ntri; ++t) {
     const Tri& tr = triangles_[t];
     for (int k = 0; k < 3; ++k) tri_[t].v[k] = tr[k], tri_[t].p[k] = points_[tr[k]];
   }
   fan_.resize(vtri_.size());
-  for (size_t k = 0; k < vtri_.size(); ++k) {
+#pragma omp parallel for schedule(static) if (nfan > 16384)
+  for (int64_t k = 0; k < nfan; ++k) {
     const int32_t t = vtri_[k];
     const Tri& tr = triangles_[t];
     const Vec3 c = (points_[tr[0]] + points_[tr[1]] + points_[tr[2]]) / 3.0;

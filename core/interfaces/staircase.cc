@@ -4,17 +4,22 @@
 #include <cmath>
 #include <utility>
 
+#include "core/parallel/sorted_in_parallel.h"
+
 namespace tetflow {
 
 StaircaseMeasure MeasureStaircase(const std::vector<Vec3>& points, const InterfaceStructure& iface,
                                   double fold_deg) {
   StaircaseMeasure m;
   const double cos_fold = std::cos(fold_deg * M_PI / 180.0);
-  std::vector<std::pair<uint64_t, int32_t>> et;
-  et.reserve(iface.triangles.size() * 3);
-  for (int32_t t = 0; t < int32_t(iface.triangles.size()); ++t)
-    for (int k = 0; k < 3; ++k) et.emplace_back(EdgeKey(iface.triangles[t][k], iface.triangles[t][(k + 1) % 3]), t);
-  std::sort(et.begin(), et.end());
+  // The pairs are distinct (one per triangle and edge): sorted in parallel, the same sequence.
+  const int32_t nt = int32_t(iface.triangles.size());
+  std::vector<std::pair<uint64_t, int32_t>> et(size_t(nt) * 3);
+#pragma omp parallel for schedule(static) if (nt > 16384)
+  for (int32_t t = 0; t < nt; ++t)
+    for (int k = 0; k < 3; ++k)
+      et[size_t(t) * 3 + k] = {EdgeKey(iface.triangles[t][k], iface.triangles[t][(k + 1) % 3]), t};
+  SortInParallel(et);
   auto normal = [&](int32_t t) {
     const Tri& tr = iface.triangles[t];
     return Vec3((points[tr[1]] - points[tr[0]]).cross(points[tr[2]] - points[tr[0]]));

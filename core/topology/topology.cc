@@ -1,5 +1,6 @@
 #include "core/topology/topology.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -46,11 +47,19 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
         "topology: interface structure has %d vertex classes for a mesh of %d vertices "
         "(built for another mesh?)",
         iface.vertex_class.size(), mesh.points.size()));
-  for (size_t t = 0; t < mesh.tets.size(); ++t)
+  // The first tet with a vertex out of range (a minimum: the same at any thread count).
+  const int64_t nt = int64_t(mesh.tets.size());
+  const uint32_t np = uint32_t(mesh.points.size());
+  int64_t first_bad = nt;
+#pragma omp parallel for schedule(static) reduction(min : first_bad) if (nt > 16384)
+  for (int64_t t = 0; t < nt; ++t)
     for (int32_t v : mesh.tets[t])
+      if (uint32_t(v) >= np) first_bad = std::min(first_bad, t);
+  if (first_bad < nt)
+    for (int32_t v : mesh.tets[first_bad])
       if (v < 0 || static_cast<size_t>(v) >= mesh.points.size())
         return absl::InvalidArgumentError(absl::StrFormat(
-            "topology: tet %d has vertex %d out of range [0, %d)", t, v, mesh.points.size()));
+            "topology: tet %d has vertex %d out of range [0, %d)", first_bad, v, mesh.points.size()));
 
   TopologyReport report;
   report.counters["tets_before"] = static_cast<int64_t>(mesh.tets.size());
