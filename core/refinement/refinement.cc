@@ -7,11 +7,11 @@
 #include <omp.h>
 
 #include <sys/resource.h>
-#include <time.h>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "core/parallel/first_exception.h"
+#include "core/parallel/gainful_threads.h"
 #include "core/quality/tet_quality.h"
 #include "core/refinement/vertex_operation.h"
 #include "core/topology/edge_ring.h"
@@ -31,18 +31,6 @@ using topology::MutableMesh;
 // An operation must raise the bad tet's measure by this much (measure units), so that it
 // never trades the tet for an equally bad one.
 constexpr double kMargin = 1e-4;
-
-// A batch is evaluated by all threads while its wall time is under this fraction of their CPU
-// time (two threads that both worked all along: 0.5); else by one, all again after
-// kRetryBatches batches.
-constexpr double kMinParallelGain = 0.8;
-constexpr int kRetryBatches = 8;
-
-double ThreadCpuSeconds() {
-  timespec ts;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
-}
 
 int64_t CpuMicros() {
   rusage u{};
@@ -341,7 +329,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
   constexpr size_t kBatch = 2048;
   const int threads = std::max(1, options.threads > 0 ? options.threads : omp_get_max_threads());
   std::vector<Evaluator> evaluators(threads);
-  int eval_threads = threads, batches_alone = 0;
+  GainfulThreads who(threads);  // who evaluates a batch (GainfulThreads: only who, not what)
   for (Evaluator& ev : evaluators) ev.vctx = vctx;
   std::vector<Evaluation> ahead(kBatch);
   std::vector<uint8_t> has_ahead(kBatch, 0);
@@ -379,9 +367,9 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
         const size_t np = mesh.points.size();
         mesh.points.resize(np + 8 * threads, Vec3::Zero());
         FirstException ex;
-        const double wall0 = omp_get_wtime();
+        who.BlockStarts();
         double cpu = 0;  // the threads' own CPU seconds in the loop (not their wait at its end)
-#pragma omp parallel num_threads(eval_threads) reduction(+ : cpu)
+#pragma omp parallel num_threads(who.threads()) reduction(+ : cpu)
         {
           const double cpu0 = ThreadCpuSeconds();
           Evaluator& ev = evaluators[omp_get_thread_num()];
@@ -398,16 +386,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
           cpu += ThreadCpuSeconds() - cpu0;
         }
         mesh.points.resize(np);
-        // On a busy machine a thread put aside by the scheduler holds up the batch's end: when
-        // the threads did not shorten the loop, the next batches are evaluated by one thread,
-        // and every kRetryBatches batches by all again (only who evaluates changes, not what).
-        const double wall = omp_get_wtime() - wall0;
-        if (eval_threads > 1 && wall > kMinParallelGain * cpu) {
-          eval_threads = 1;
-          batches_alone = 0;
-        } else if (eval_threads == 1 && threads > 1 && ++batches_alone >= kRetryBatches) {
-          eval_threads = threads;
-        }
+        who.BlockEnded(cpu);
         ex.RethrowIfAny();  // (std::bad_alloc) as the evaluations do when run at their turn
       }
       for (size_t i = b0; i < b1; ++i) {
