@@ -92,14 +92,14 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best,
 namespace {
 
 // Bad tets evaluated together on a frozen mesh: at least kMinEvalBlock (to share among
-// threads), and about kEvalBlocksPerPass blocks per pass at most: each block ends in a barrier,
-// where a thread the scheduler has put aside on a busy machine holds up the others, while a
-// larger block has more of its evaluations invalidated by the operations applied before their
-// turn (poly52_medium: 7 % redone with blocks of 256, 8 % with 64 blocks per pass, 19 % with 8;
-// at load 4 on 2 cores the first round's sweeps took 3.2 s at 2 threads with 64 blocks per pass,
-// 1.6 s with 8, 1.7-2.0 s at 1 thread).
+// threads), and about kEvalBlocksPerPass blocks per pass at most. A larger block has more of its
+// evaluations invalidated by the operations applied before their turn, and those are redone by
+// the one thread that applies them (serial work); past 64 blocks per pass few more are saved.
+// Each block ends in a barrier, where a thread the scheduler has put aside on a busy machine
+// holds up the others: GainfulThreads (core/parallel/gainful_threads.h) then leaves the blocks
+// to one thread.
 constexpr size_t kMinEvalBlock = 256;
-constexpr size_t kEvalBlocksPerPass = 16;
+constexpr size_t kEvalBlocksPerPass = 64;
 // One bad tet's evaluation on the mesh as it was at its block's start (BestOperation's result)
 // and what it depended on besides: the stamps of its vertices and of the apexes of its face
 // neighbours, and the budget's answers.
