@@ -320,7 +320,7 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
   const int64_t nv = int64_t(n);
   std::vector<char> changed(n, 1);
   if (resume) {
-#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+#pragma omp parallel for schedule(dynamic, 1024) num_threads(ctx.threads)
     for (int64_t v = 0; v < nv; ++v) changed[v] = pts[v] != ctx.interior_snapshot[v];
   }
   std::vector<char> active(n, 0), moved(n, 0);
@@ -352,7 +352,7 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
     // its neighbours), still eligible.
     std::fill(active.begin(), active.end(), 0);
     int64_t m = 0;
-#pragma omp parallel for schedule(static) num_threads(ctx.threads) reduction(+ : m)
+#pragma omp parallel for schedule(dynamic, 1024) num_threads(ctx.threads) reduction(+ : m)
     for (int64_t v = 0; v < nv; ++v) {
       if (!moved[v]) continue;
       ++m;

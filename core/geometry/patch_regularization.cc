@@ -74,7 +74,7 @@ StepOutcome PatchRegularization(GeomContext& ctx, int iterations, double step, b
       ++pcount[ctx.iface.triangle_patch[t]];
     }
     FirstException ex;  // the rings allocate: rethrown after the loop (core/parallel/first_exception.h)
-#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+#pragma omp parallel for schedule(dynamic, 256) num_threads(ctx.threads)
     for (int64_t vi = 0; vi < int64_t(n); ++vi) ex.Run([&] {
       const int32_t v = int32_t(vi);
       if (ctx.iface.vertex_class[v] != VertexClass::kSurface) return;

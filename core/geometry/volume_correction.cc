@@ -35,7 +35,7 @@ int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>&
     std::vector<double> G(np, 0.0);
     // Each vertex's gradient in parallel; the per-patch sums G by one thread in vertex order
     // (the same rounding at any thread count).
-#pragma omp parallel for schedule(static) num_threads(ctx.threads)
+#pragma omp parallel for schedule(dynamic, 256) num_threads(ctx.threads)
     for (int64_t v = 0; v < int64_t(n); ++v) {
       if (ctx.iface.vertex_class[v] != VertexClass::kSurface) continue;
       auto tris = ctx.tris_of(int32_t(v));
