@@ -223,7 +223,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       distance_at.assign(n, Vec3::Zero());
     }
     double worst = 0;  // a maximum: the same whatever the thread count
-#pragma omp parallel for schedule(static) num_threads(threads) reduction(max : worst)
+#pragma omp parallel for schedule(dynamic, 512) num_threads(threads) reduction(max : worst)
     for (int64_t v = 0; v < n; ++v) {
       const VertexClass c = input_class[v];
       if (c != VertexClass::kSurface && c != VertexClass::kCurve) continue;
