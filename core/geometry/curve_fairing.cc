@@ -2,6 +2,7 @@
 #include <cmath>
 
 #include "core/geometry/steps.h"
+#include "core/parallel/first_exception.h"
 
 namespace tetflow {
 
@@ -22,12 +23,17 @@ StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step) {
   std::vector<double> moved(pts.size(), 0);
   int64_t moved_count = 0, rejected = 0, corr_rejected = 0;
   const std::map<int32_t, double> vol0 = LabelVolumeMap(*ctx.mesh);
+  const int64_t ncurves = int64_t(ctx.original.num_curves());
   for (int it = 0; it < iterations; ++it) {
-    for (size_t c = 0; c < ctx.original.num_curves(); ++c) {
+    // The curves in parallel: each curve's sums are its own, in its vertex order, and a curve-class
+    // vertex lies on one curve only (the loop writes only those).
+    FirstException ex;  // the per-curve arrays allocate (core/parallel/first_exception.h)
+#pragma omp parallel for schedule(dynamic, 4) num_threads(ctx.threads) if (ncurves > 8)
+    for (int64_t c = 0; c < ncurves; ++c) ex.Run([&] {
       const auto& cv = ctx.original.curve_vertices(int32_t(c));
       const bool closed = ctx.original.curve_closed(int32_t(c));
       const int n = int(cv.size());
-      if (n < 3) continue;
+      if (n < 3) return;
       auto X = [&](int i) -> const Vec3& { return pts[cv[closed ? (i + n) % n : i]]; };
       const int first = closed ? 0 : 1, last = closed ? n - 1 : n - 2;
       // eqs. (3)-(4): h_i = (t_{i+1} - t_i) / s_i and the s-weighted mean h.
@@ -44,7 +50,7 @@ StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step) {
         den += s[i];
         mean_s += s[i];
       }
-      if (!(den > 0)) continue;
+      if (!(den > 0)) return;
       // eq. (4) averages |h_i|. That is right for closed curves (it keeps their enclosed area), but
       // on an open curve with fixed ends it drives |h_i| to a constant instead of to 0 (a noisy
       // line becomes a zigzag of constant curvature). For open curves the curvature *vectors* are
@@ -67,7 +73,8 @@ StepOutcome CurveFairing(GeomContext& ctx, int iterations, double step) {
         disp[v] = tau * (hn - hbar) * (hv[i] / hn);
         has[v] = 1;
       }
-    }
+    });
+    ex.RethrowIfAny();
     std::vector<char> ok(pts.size(), 0);
     if (!ForEachColoured(ctx, [&](int32_t v) { return has[v] != 0; },
                          [&](int32_t v) {
