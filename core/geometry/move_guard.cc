@@ -106,10 +106,17 @@ bool GeomContext::Refresh() {
     std::vector<int32_t> list;
   };
   std::vector<EarlierNeighbours> earlier(nblocks);
-  {
+  // Groups of blocks between cancellation polls (a group is well under a second on one thread).
+  constexpr int64_t kGroup = 64;
+  for (int64_t g0 = 0; g0 < nblocks; g0 += kGroup) {
+    if (cancelled && cancelled()) {
+      colours.clear();
+      return false;
+    }
+    const int64_t g1 = std::min(nblocks, g0 + kGroup);
     FirstException ex;  // the lists allocate (core/parallel/first_exception.h)
-#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (nblocks > 1)
-    for (int64_t b = 0; b < nblocks; ++b) ex.Run([&] {
+#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (g1 - g0 > 1)
+    for (int64_t b = g0; b < g1; ++b) ex.Run([&] {
       EarlierNeighbours& e = earlier[b];
       const int32_t v0 = int32_t(b * kColourBlock), v1 = int32_t(std::min<int64_t>(n, (b + 1) * kColourBlock));
       e.end.resize(v1 - v0);
@@ -140,6 +147,10 @@ bool GeomContext::Refresh() {
   std::vector<int32_t> stamp;
   int32_t ncolours = 0;
   for (int64_t b = 0; b < nblocks; ++b) {
+    if (b % kGroup == 0 && cancelled && cancelled()) {
+      colours.clear();
+      return false;
+    }
     const EarlierNeighbours& e = earlier[b];
     const int32_t v0 = int32_t(b * kColourBlock);
     int32_t from = 0;
