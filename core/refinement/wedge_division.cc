@@ -226,47 +226,14 @@ bool BestCavity(const VertexOpContext& ctx, MutableMesh& m, int32_t t, VertexCan
   return true;
 }
 
-}  // namespace
-
-bool EvalWedgeDivision(const VertexOpContext& ctx, MutableMesh& m, int32_t t, double margin,
-                       VertexCandidate* c) {
-  if (!ctx.allow_insertion) return false;
-  const Tet tv = m.tet(t);
-  const std::vector<Vec3>& p = m.points();
-  const std::array<double, 6> angle = DihedralAngles(p[tv[0]], p[tv[1]], p[tv[2]], p[tv[3]]);
-  const int k_max = int(std::max_element(angle.begin(), angle.end()) - angle.begin());
-  const double wedge = SmallestOwnWedge(m, t, angle);
+// The split of ring's edge judged by T_f (floor sin_floor), every new tet keeping T >= t's
+// (EvalWedgeDivision).
+bool FlooredSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t,
+                  const topology::EdgeRing& ring, double sin_floor, double margin,
+                  VertexCandidate* c) {
   const double q0 = m.quality(t);
-  // The split of the edge opposite the largest angle.
-  topology::EdgeRing ring;
-  const int k_opp = 5 - k_max;  // kTetEdges pairs edge k with edge 5 - k, its opposite
-  const bool have_ring = topology::WalkEdgeRing(m, t, kTetEdges[k_opp][0], kTetEdges[k_opp][1], &ring);
-  if (!(wedge < std::asin(kSinTargetMin))) {
-    // The tet's smallest angle is no input wedge below 25 deg: the plain targets measure
-    // judges, as everywhere in the step (ctx.bound = the tet's measure + margin).
-    bool found = false;
-    VertexCandidate scratch;
-    if (have_ring && EvalEdgeSplit(ctx, m, ring, &scratch)) {
-      std::swap(*c, scratch);
-      found = true;
-    }
-    VertexOpContext wider = ctx;
-    if (found) wider.bound = std::max(ctx.bound, c->min_q);
-    if (BestCavity(wider, m, t, &scratch)) {
-      std::swap(*c, scratch);
-      found = true;
-    }
-    return found;
-  }
-  // The tet's smallest angle is a wedge of its own (below 25 deg): it bounds the tet's measure
-  // whatever is done, so the operation is judged by T_f with that wedge as the smallest-angle
-  // target, every new tet keeping T >= the tet's (the wedge is kept, no angle becomes smaller).
-  // Cavities would divide that wedge too (its faces are on the cavity's boundary): only the
-  // split of the opposite edge, whose new tets keep the faces at the wedge's edge, can keep it.
-  if (!have_ring) return false;
-  const double sin_floor = std::sin(wedge);
   double plain0, floored0;
-  if (!Measures(p, tv, sin_floor, &plain0, &floored0)) return false;
+  if (!Measures(m.points(), m.tet(t), sin_floor, &plain0, &floored0)) return false;
   VertexOpContext any = ctx;
   any.bound = kRefused;  // the split's structure (its tets, class, parent); placed again below
   if (!EvalEdgeSplit(any, m, ring, c)) return false;
@@ -304,6 +271,48 @@ bool EvalWedgeDivision(const VertexOpContext& ctx, MutableMesh& m, int32_t t, do
   c->min_q = worst_plain;
   c->point = best_pos;
   return true;
+}
+
+}  // namespace
+
+bool EvalWedgeDivision(const VertexOpContext& ctx, MutableMesh& m, int32_t t, double margin,
+                       VertexCandidate* c) {
+  if (!ctx.allow_insertion) return false;
+  const Tet tv = m.tet(t);
+  const std::vector<Vec3>& p = m.points();
+  const std::array<double, 6> angle = DihedralAngles(p[tv[0]], p[tv[1]], p[tv[2]], p[tv[3]]);
+  const int k_max = int(std::max_element(angle.begin(), angle.end()) - angle.begin());
+  const double theta_min = *std::min_element(angle.begin(), angle.end());
+  const double q0 = m.quality(t);
+  // The split of the edge opposite the largest angle.
+  topology::EdgeRing ring;
+  const int k_opp = 5 - k_max;  // kTetEdges pairs edge k with edge 5 - k, its opposite
+  const bool have_ring = topology::WalkEdgeRing(m, t, kTetEdges[k_opp][0], kTetEdges[k_opp][1], &ring);
+  // Where the tet's measure is its smallest angle's term, what lowers its largest angle or
+  // raises its Q does not show in it: the split is judged by T_f with that angle as the
+  // smallest-angle target, every new tet keeping T >= the tet's (no angle becomes smaller).
+  const bool min_binds = theta_min < std::asin(kSinTargetMin) &&
+                         std::sin(theta_min) / kSinTargetMin <= q0 * (1 + 1e-9);
+  if (min_binds && have_ring && FlooredSplit(ctx, m, t, ring, std::sin(theta_min), margin, c))
+    return true;
+  // A smallest angle that is a wedge of the tet's own bounds it whatever is done, and a cavity
+  // would divide it too (its faces are on the cavity's boundary).
+  if (min_binds && SmallestOwnWedge(m, t, angle) <= theta_min) return false;
+  // Otherwise the plain targets measure judges, as everywhere in the step (ctx.bound = the
+  // tet's measure + margin).
+  bool found = false;
+  VertexCandidate scratch;
+  if (have_ring && EvalEdgeSplit(ctx, m, ring, &scratch)) {
+    std::swap(*c, scratch);
+    found = true;
+  }
+  VertexOpContext wider = ctx;
+  if (found) wider.bound = std::max(ctx.bound, c->min_q);
+  if (BestCavity(wider, m, t, &scratch)) {
+    std::swap(*c, scratch);
+    found = true;
+  }
+  return found;
 }
 
 }  // namespace tetflow::refinement
