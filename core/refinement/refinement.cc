@@ -444,8 +444,12 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     }
     if (done == 0) break;
   }
-  // Wedge division for the tets the passes left over 140 deg or under Q 0.3 (few: serial, and
-  // its costly cavity search only for them), worst first.
+  // Wedge division for the tets the passes left over 140 deg or under Q 0.3 (its costly cavity
+  // search only for them), worst first. As in the sweep: in batches, evaluated side by side
+  // against the mesh as the batch starts, then applied one at a time in the order, each only if
+  // the tets it replaces are still there unchanged (evaluated again at its turn otherwise, and
+  // when it found nothing and one of the tet's vertices changed), so the result does not depend
+  // on the thread count.
   if (status.ok() && options.wedge_division && options.insertion) {
     const double max_angle = 140.0 * M_PI / 180.0;
     auto misses = [&](int32_t t) {
@@ -463,21 +467,73 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     });
     counters["wedge_candidates"] = int64_t(order.size());
     const auto wedge_t0 = std::chrono::steady_clock::now();
-    refinement::VertexOpContext& wctx = evaluators[0].vctx;
-    VertexCandidate c;
-    for (int32_t t : order) {
-      if (in_use >= options.max_vertices) break;
-      if ((attempts++ & 31) == 0 && cancelled && cancelled()) {
-        status = absl::CancelledError("refinement: cancelled in wedge division");
-        break;
+    std::vector<VertexCandidate> found(std::min(order.size(), kBatch));
+    std::vector<uint8_t> has_found(found.size(), 0);
+    VertexCandidate again;
+    auto evaluate = [&](refinement::VertexOpContext& ctx, int32_t t, VertexCandidate* c) {
+      ctx.allow_insertion = true;
+      ctx.bound = m.quality(t) + kMargin;
+      return refinement::EvalWedgeDivision(ctx, m, t, kMargin, c);
+    };
+    bool full = false;
+    for (size_t b0 = 0; b0 < order.size() && status.ok() && !full; b0 += kBatch) {
+      const size_t b1 = std::min(order.size(), b0 + kBatch);
+      const int64_t ops0 = ops;
+      {
+        const size_t np = mesh.points.size();
+        mesh.points.resize(np + 8 * threads, Vec3::Zero());
+        FirstException ex;
+        who.BlockStarts();
+        double cpu = 0;
+#pragma omp parallel num_threads(who.threads()) reduction(+ : cpu)
+        {
+          const double cpu0 = ThreadCpuSeconds();
+          Evaluator& ev = evaluators[omp_get_thread_num()];
+          ev.vctx.trial = int32_t(np) + 8 * omp_get_thread_num();
+          ev.vctx.trial_points = &mesh.points;
+#pragma omp for schedule(dynamic, 1) nowait
+          for (size_t i = b0; i < b1; ++i)
+            ex.Run([&] {
+              const int32_t t = order[i];
+              has_found[i - b0] = misses(t) && evaluate(ev.vctx, t, &found[i - b0]);
+            });
+          ev.vctx.trial = -1;
+          cpu += ThreadCpuSeconds() - cpu0;
+        }
+        mesh.points.resize(np);
+        who.BlockEnded(cpu);
+        ex.RethrowIfAny();
       }
-      if (!misses(t)) continue;  // replaced, or its slot reused, by an earlier division
-      wctx.allow_insertion = true;
-      wctx.bound = m.quality(t) + kMargin;
-      if (!refinement::EvalWedgeDivision(wctx, m, t, kMargin, &c)) continue;
-      status = apply_vertex_op(c, true);
-      if (!status.ok()) break;
-      ++counters["wedge_divisions"];
+      for (size_t i = b0; i < b1; ++i) {
+        const int32_t t = order[i];
+        if (in_use >= options.max_vertices) {
+          full = true;
+          break;
+        }
+        if ((attempts++ & 31) == 0 && cancelled && cancelled()) {
+          status = absl::CancelledError("refinement: cancelled in wedge division");
+          break;
+        }
+        if (!misses(t)) continue;  // replaced, or its slot reused, by an earlier division
+        VertexCandidate* c = nullptr;
+        bool now_evaluated = false;
+        if (slot_stamp[t] <= ops0 && has_found[i - b0]) {
+          c = &found[i - b0];
+          for (int32_t x : c->old_tets)
+            if (!m.alive(x) || slot_stamp[x] > ops0) c = nullptr;
+        } else if (slot_stamp[t] <= ops0 && unchanged_since(t, ops0)) {
+          continue;  // found nothing, and nothing of it changed since
+        }
+        if (c == nullptr) {
+          ++counters["wedge_evaluated_again"];
+          if (!evaluate(evaluators[0].vctx, t, &again)) continue;
+          c = &again;
+          now_evaluated = true;
+        }
+        status = apply_vertex_op(*c, now_evaluated);
+        if (!status.ok()) break;
+        ++counters["wedge_divisions"];
+      }
     }
     counters["ms_wedge"] = std::chrono::duration_cast<std::chrono::milliseconds>(
                                std::chrono::steady_clock::now() - wedge_t0)
