@@ -330,6 +330,31 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
   const int threads = std::max(1, options.threads > 0 ? options.threads : omp_get_max_threads());
   std::vector<Evaluator> evaluators(threads);
   GainfulThreads who(threads);  // who evaluates a batch (GainfulThreads: only who, not what)
+  // Runs eval(evaluator, k) for k in [0, n) side by side on the threads `who` gives, each thread
+  // with its own evaluator and its own trial vertex in a slot past the mesh's vertices (8 apart:
+  // not on one cache line). An exception (std::bad_alloc) is rethrown here once the slots are
+  // taken back, as the evaluations throw it when run at their turn.
+  auto side_by_side = [&](size_t n, const auto& eval) {
+    const size_t np = mesh.points.size();
+    mesh.points.resize(np + 8 * threads, Vec3::Zero());
+    FirstException ex;
+    who.BlockStarts();
+    double cpu = 0;  // the threads' own CPU seconds in the loop (not their wait at its end)
+#pragma omp parallel num_threads(who.threads()) reduction(+ : cpu)
+    {
+      const double cpu0 = ThreadCpuSeconds();
+      Evaluator& ev = evaluators[omp_get_thread_num()];
+      ev.vctx.trial = int32_t(np) + 8 * omp_get_thread_num();
+      ev.vctx.trial_points = &mesh.points;
+#pragma omp for schedule(dynamic, 1) nowait
+      for (size_t k = 0; k < n; ++k) ex.Run([&] { eval(ev, k); });
+      ev.vctx.trial = -1;
+      cpu += ThreadCpuSeconds() - cpu0;
+    }
+    mesh.points.resize(np);
+    who.BlockEnded(cpu);
+    ex.RethrowIfAny();
+  };
   for (Evaluator& ev : evaluators) ev.vctx = vctx;
   std::vector<Evaluation> ahead(kBatch);
   std::vector<uint8_t> has_ahead(kBatch, 0);
@@ -362,32 +387,11 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
       }
       {
         const bool allow = options.insertion && in_use < options.max_vertices;
-        // Each thread's trial vertex in its own slot past the mesh's vertices (8 apart: not
-        // on one cache line).
-        const size_t np = mesh.points.size();
-        mesh.points.resize(np + 8 * threads, Vec3::Zero());
-        FirstException ex;
-        who.BlockStarts();
-        double cpu = 0;  // the threads' own CPU seconds in the loop (not their wait at its end)
-#pragma omp parallel num_threads(who.threads()) reduction(+ : cpu)
-        {
-          const double cpu0 = ThreadCpuSeconds();
-          Evaluator& ev = evaluators[omp_get_thread_num()];
-          ev.vctx.trial = int32_t(np) + 8 * omp_get_thread_num();
-          ev.vctx.trial_points = &mesh.points;
-#pragma omp for schedule(dynamic, 1) nowait
-          for (size_t k = 0; k < todo.size(); ++k)
-            ex.Run([&] {
-              const int32_t i = todo[k];
-              EvaluateTet(m, fctx, options, allow, order[b0 + i], ev, &ahead[i]);
-              has_ahead[i] = 1;
-            });
-          ev.vctx.trial = -1;
-          cpu += ThreadCpuSeconds() - cpu0;
-        }
-        mesh.points.resize(np);
-        who.BlockEnded(cpu);
-        ex.RethrowIfAny();  // (std::bad_alloc) as the evaluations do when run at their turn
+        side_by_side(todo.size(), [&](Evaluator& ev, size_t k) {
+          const int32_t i = todo[k];
+          EvaluateTet(m, fctx, options, allow, order[b0 + i], ev, &ahead[i]);
+          has_ahead[i] = 1;
+        });
       }
       for (size_t i = b0; i < b1; ++i) {
         const int32_t t = order[i];
@@ -479,31 +483,10 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     for (size_t b0 = 0; b0 < order.size() && status.ok() && !full; b0 += kBatch) {
       const size_t b1 = std::min(order.size(), b0 + kBatch);
       const int64_t ops0 = ops;
-      {
-        const size_t np = mesh.points.size();
-        mesh.points.resize(np + 8 * threads, Vec3::Zero());
-        FirstException ex;
-        who.BlockStarts();
-        double cpu = 0;
-#pragma omp parallel num_threads(who.threads()) reduction(+ : cpu)
-        {
-          const double cpu0 = ThreadCpuSeconds();
-          Evaluator& ev = evaluators[omp_get_thread_num()];
-          ev.vctx.trial = int32_t(np) + 8 * omp_get_thread_num();
-          ev.vctx.trial_points = &mesh.points;
-#pragma omp for schedule(dynamic, 1) nowait
-          for (size_t i = b0; i < b1; ++i)
-            ex.Run([&] {
-              const int32_t t = order[i];
-              has_found[i - b0] = misses(t) && evaluate(ev.vctx, t, &found[i - b0]);
-            });
-          ev.vctx.trial = -1;
-          cpu += ThreadCpuSeconds() - cpu0;
-        }
-        mesh.points.resize(np);
-        who.BlockEnded(cpu);
-        ex.RethrowIfAny();
-      }
+      side_by_side(b1 - b0, [&](Evaluator& ev, size_t k) {
+        const int32_t t = order[b0 + k];
+        has_found[k] = misses(t) && evaluate(ev.vctx, t, &found[k]);
+      });
       for (size_t i = b0; i < b1; ++i) {
         const int32_t t = order[i];
         if (in_use >= options.max_vertices) {
