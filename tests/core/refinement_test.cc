@@ -94,7 +94,9 @@ std::unique_ptr<Setup> MakeSetup(SegmentedMesh mesh) {
 }
 
 void Apply(Setup& s, const VertexCandidate& c) {
-  if (c.op != refinement::VertexOp::kContraction) ASSERT_EQ(s.m.AddVertex(c.point), c.vertex);
+  if (c.op != refinement::VertexOp::kContraction) {
+    ASSERT_EQ(s.m.AddVertex(c.point), c.vertex);
+  }
   ASSERT_TRUE(s.m.Replace(c.old_tets.data(), int(c.old_tets.size()), c.new_tets.data(),
                           c.new_labels.data(), int(c.new_tets.size()))
                   .ok());
@@ -197,7 +199,9 @@ TEST(Refinement, ContractionRefusesToLeaveTheClassAndNeverTakesACorner) {
   for (int32_t t = 0; t < s->m.num_slots(); ++t)
     if (LocalIndex(s->m.tet(t), corner) >= 0)
       for (int32_t x : s->m.tet(t))
-        if (x != corner) EXPECT_FALSE(refinement::EvalContraction(s->ctx, s->m, t, corner, x, &c));
+        if (x != corner) {
+          EXPECT_FALSE(refinement::EvalContraction(s->ctx, s->m, t, corner, x, &c));
+        }
   // A surface vertex onto a neighbour on its patch: the plane is kept, so no volume changes.
   const int32_t on_patch = id(1, 2, 1);
   ASSERT_GE(seed(surface, on_patch), 0);
@@ -326,9 +330,10 @@ TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
   std::set<std::array<double, 3>> out_points;
   for (const Vec3& q : mesh.points) out_points.insert({q.x(), q.y(), q.z()});
   for (size_t v = 0; v < n0; ++v)
-    if (is->vertex_class[v] == VertexClass::kFixed)
+    if (is->vertex_class[v] == VertexClass::kFixed) {
       EXPECT_TRUE(out_points.count({input.points[v].x(), input.points[v].y(), input.points[v].z()}))
           << "corner " << v << " moved or removed";
+    }
   // Numbering: the surviving input vertices first, in input order, then the new ones.
   size_t k = 0, survivors = 0;
   for (size_t v = 0; v < n0 && k < mesh.points.size(); ++v)
