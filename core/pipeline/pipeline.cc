@@ -35,9 +35,6 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-// Each label's volume, summed in tet order (the tets measured in parallel: move_guard.h).
-std::map<int32_t, double> LabelVolumes(const SegmentedMesh& m) { return LabelVolumeMap(m); }
-
 // Aggressive mode's progress: how many tets miss the targets (topology::TargetsMeasure < 1),
 // the lowest targets measure, and the lowest min(Q, S) (topology::DihedralScore: default mode's
 // polish measure, which still tells meshes apart where both meet the targets).
@@ -200,10 +197,10 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   // 0.36 (0.108 h) measured 0.24 h there and 0.21 h on poly52_medium: a 20 % margin for inputs
   // we have not seen. (`check-improve` on the corpus: 6 of 8 files pass with 0.36, 5 with 0.4.)
   ctx.max_distance = 0.36 * options.max_interface_distance * ctx.h;
-  const std::map<int32_t, double> input_volume = LabelVolumes(mesh);
+  const std::map<int32_t, double> input_volume = LabelVolumeMap(mesh);
   // The largest relative change of a label's volume against the input, |V - V0| / |V0|.
   auto max_drift = [&]() {
-    const auto vol = LabelVolumes(mesh);
+    const auto vol = LabelVolumeMap(mesh);
     double worst = 0;
     for (auto [l, v0] : input_volume)
       if (v0 != 0) worst = std::max(worst, std::abs(vol.at(l) - v0) / std::abs(v0));
@@ -248,7 +245,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     r.surface_only = surface_only;
     r.stats = stats;
     if (!surface_only) {
-      const auto vol = LabelVolumes(mesh);
+      const auto vol = LabelVolumeMap(mesh);
       for (auto [l, v0] : input_volume) {
         auto it = vol.find(l);
         const double v = it == vol.end() ? 0 : it->second;
