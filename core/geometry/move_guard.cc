@@ -363,7 +363,7 @@ std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& m) {
   const int64_t n = int64_t(m.tets.size());
   std::map<int32_t, double> v;
   if (n == 0) return v;
-  // Each tet's signed volume, (b - a) . ((c - a) x (d - a)) / 6, in parallel (the scattered point
+  // Each tet's signed volume (SignedVolume) in parallel (the scattered point
   // reads are the dear part); then each label's volumes are summed in tet order by one thread
   // (core/parallel/keyed_sums.h): the same rounding as a serial loop, whatever the thread count.
   // Allocated first: the loop's body cannot throw.
@@ -372,9 +372,7 @@ std::map<int32_t, double> LabelVolumeMap(const SegmentedMesh& m) {
 #pragma omp parallel for schedule(static) reduction(min : lo) reduction(max : hi) if (n > 16384)
   for (int64_t t = 0; t < n; ++t) {
     const Tet& tv = m.tets[t];
-    tet_volume[t] = (m.points[tv[1]] - m.points[tv[0]])
-                        .dot((m.points[tv[2]] - m.points[tv[0]]).cross(m.points[tv[3]] - m.points[tv[0]])) /
-                    6.0;
+    tet_volume[t] = SignedVolume(m.points[tv[0]], m.points[tv[1]], m.points[tv[2]], m.points[tv[3]]);
     lo = std::min(lo, m.labels[t]), hi = std::max(hi, m.labels[t]);
   }
   // Keyed by label - lo (segmentation labels span a small range); a wide range falls back to one
