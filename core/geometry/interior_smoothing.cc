@@ -19,11 +19,9 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
-#include <bit>
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "core/geometry/star_fingerprint.h"
 #include "core/geometry/steps.h"
 #include "core/geometry/tet_measure.h"
 #include "core/quality/dihedral_floor.h"
@@ -314,15 +312,8 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
     return worst_of(v) < options.target_quality;
   };
   // What the previous call left settled, if its options were these and the tets are the same.
-  const std::string optkey = absl::StrCat(options.objective, "/", options.measure, "/",
-                                          std::bit_cast<uint64_t>(options.target_quality), "/",
-                                          options.move_interface);
-  const std::string key = absl::StrCat(optkey, "/", nt);
-  // Vertices whose last optimization (in this call or an earlier one, whatever steps ran
-  // between) left them in place, and whose star is bit for bit what it was then, are not
-  // optimized again: the optimization would leave them in place again.
-  const uint64_t salt = FingerprintSalt(ctx, optkey);
-  ctx.interior_unmoved.resize(n, 0);
+  const std::string key = absl::StrCat(options.objective, "/", options.measure, "/", options.target_quality, "/",
+                                       options.move_interface, "/", nt);
   const bool resume = ctx.interior_key == key && ctx.interior_snapshot.size() == n;
   // The per-vertex loops below are independent per vertex (or only set flags to 1): parallel,
   // with the same result at any thread count.
@@ -341,8 +332,8 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
         for (int32_t u : tets[t]) dirty |= changed[u] != 0;
     active[v] = dirty && eligible(int32_t(v));
   }
-  std::vector<int64_t> evals(n, 0), skips(n, 0);
-  int64_t total_skipped = 0, total_moved = 0, total_evals = 0, total_visits = 0;
+  std::vector<int64_t> evals(n, 0);
+  int64_t total_moved = 0, total_evals = 0, total_visits = 0;
   int sweeps = 0;
   for (int it = 0; it < options.iterations; ++it) {
     int64_t visits = 0;
@@ -352,20 +343,8 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
     total_visits += visits;
     ++sweeps;
     std::fill(moved.begin(), moved.end(), 0);
-    if (!ForEachColoured(ctx, [&](int32_t v) { return active[v] != 0; }, [&](int32_t v) {
-          uint64_t fp = StarFingerprint(ctx, v, salt);
-          fp += fp == 0;  // 0 marks "none"
-          if (ctx.skip_unmoved && fp == ctx.interior_unmoved[v]) {
-            moved[v] = 0;
-            ++skips[v];
-            return;
-          }
-          const int32_t hint0 = ctx.hint[v];
-          moved[v] = OptimizeVertex(ctx, v, options, measure, tq, &evals[v]);
-          // A refused move may leave the hint elsewhere (the walks end where the trials did):
-          // then the state differs from the fingerprinted one.
-          ctx.interior_unmoved[v] = moved[v] == 0 && ctx.hint[v] == hint0 ? fp : 0;
-        })) {
+    if (!ForEachColoured(ctx, [&](int32_t v) { return active[v] != 0; },
+                         [&](int32_t v) { moved[v] = OptimizeVertex(ctx, v, options, measure, tq, &evals[v]); })) {
       out.cancelled = true;
       break;
     }
@@ -391,10 +370,9 @@ StepOutcome InteriorSmoothing(GeomContext& ctx, const InteriorOptions& options) 
   ctx.interior_snapshot = pts;
   ctx.interior_settled.assign(n, 1);
   for (size_t v = 0; v < n; ++v) ctx.interior_settled[v] = !active[v];
-  for (size_t v = 0; v < n; ++v) total_evals += evals[v], total_skipped += skips[v];
+  for (size_t v = 0; v < n; ++v) total_evals += evals[v];
   out.counters["vertex_moves"] = total_moved;
   out.counters["vertex_visits"] = total_visits;
-  out.counters["vertex_visits_skipped"] = total_skipped;  // of the visits: known to stay in place
   out.counters["evaluations"] = total_evals;
   out.counters["sweeps"] = sweeps;
   out.max_displacement = MaxDisplacement(start, pts);

@@ -66,11 +66,6 @@ struct GeomContext {
   std::string interior_key;
   std::vector<Vec3> interior_snapshot;
   std::vector<char> interior_settled;
-  // Per vertex: the StarFingerprint (star_fingerprint.h) of the state in which its last
-  // InteriorSmoothing optimization left it where it was, or 0. Kept across Refresh: the
-  // fingerprint holds the star's tets themselves, so a changed star cannot match.
-  std::vector<uint64_t> interior_unmoved;
-  bool skip_unmoved = true;  // false: every active vertex is optimized (tests compare both)
 
   // Rebuilds adjacency and colours after the tets changed (topology step) or at start. Polls
   // `cancelled`; returns false (colours left empty) when it answered true.

@@ -208,38 +208,6 @@ TEST(InteriorSmoothing, NeverLowersTheMinimumQualityAndRaisesIt) {
   }
 }
 
-// A vertex whose optimization left it in place is not optimized again while its star is bit for
-// bit the same (ctx.interior_unmoved): the positions are those of optimizing it again.
-TEST(InteriorSmoothing, SkipsUnmovedVerticesWithTheSameResult) {
-  SegmentedMesh m = CubeGrid(6);
-  std::mt19937 rng(5);
-  std::uniform_real_distribution<double> u(-0.3, 0.3);
-  for (int k = 1; k < 6; ++k)
-    for (int j = 1; j < 6; ++j)
-      for (int i = 1; i < 6; ++i) m.points[Id(6, i, j, k)] += Vec3(u(rng), u(rng), u(rng));
-  ASSERT_EQ(Inverted(m), 0);
-  InteriorOptions io;
-  io.objective = "paper+worst";
-  io.iterations = 3;
-  io.target_quality = 0.95;  // every vertex stays eligible: those that cannot gain are the skipped
-  SegmentedMesh m2 = m;
-  GeomContext a = Context(m, 0.3), b = Context(m2, 0.3);
-  b.skip_unmoved = false;
-  int64_t skipped = 0;
-  for (int call = 0; call < 4; ++call) {
-    // Refresh forgets what the last call left settled: every eligible vertex is visited again.
-    ASSERT_TRUE(a.Refresh());
-    ASSERT_TRUE(b.Refresh());
-    const StepOutcome oa = InteriorSmoothing(a, io);
-    const StepOutcome ob = InteriorSmoothing(b, io);
-    EXPECT_EQ(ob.counters.at("vertex_visits_skipped"), 0);
-    skipped += oa.counters.at("vertex_visits_skipped");
-    EXPECT_EQ(oa.counters.at("vertex_moves"), ob.counters.at("vertex_moves"));
-    for (size_t v = 0; v < m.points.size(); ++v) ASSERT_EQ(m.points[v], m2.points[v]) << "call " << call << " v " << v;
-  }
-  EXPECT_GT(skipped, 0);
-}
-
 TEST(TetMeasure, RegularScoresOneAndGradientsMatchFiniteDifferences) {
   const SegmentedMesh r = testing::RegularTet();
   const Tet& rt = r.tets[0];
