@@ -8,6 +8,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <optional>
@@ -36,18 +37,22 @@ double Seconds(Clock::time_point a, Clock::time_point b) {
 }
 
 // Aggressive mode's progress: how many tets miss the targets (topology::TargetsMeasure < 1),
-// the lowest targets measure, and the lowest min(Q, S) (topology::DihedralScore: default mode's
-// polish measure, which still tells meshes apart where both meet the targets).
+// the lowest targets measure, the lowest min(Q, S) (topology::DihedralScore: default mode's
+// polish measure, which still tells meshes apart where both meet the targets), and the lowest
+// of each target's own term (TargetsMeasure's three: Q / 0.3, sin of the min dihedral / sin 25
+// deg, sin of the max dihedral / sin 140 deg).
 struct TargetsFigure {
   int64_t missing = 0;
   double worst = 1e300;
   double worst_balanced = 1e300;
+  std::array<double, 3> worst_term = {1e300, 1e300, 1e300};
 };
 TargetsFigure MeasureTargets(const SegmentedMesh& m) {
   const int64_t n = int64_t(m.tets.size());
   int64_t missing = 0;
-  double worst = 1e300, balanced = 1e300;
-#pragma omp parallel for schedule(static) reduction(+ : missing) reduction(min : worst, balanced)
+  double worst = 1e300, balanced = 1e300, q_term = 1e300, min_term = 1e300, max_term = 1e300;
+#pragma omp parallel for schedule(static) reduction(+ : missing) \
+    reduction(min : worst, balanced, q_term, min_term, max_term)
   for (int64_t t = 0; t < n; ++t) {
     const Tet& v = m.tets[t];
     const Vec3 &a = m.points[v[0]], &b = m.points[v[1]], &c = m.points[v[2]], &d = m.points[v[3]];
@@ -56,16 +61,34 @@ TargetsFigure MeasureTargets(const SegmentedMesh& m) {
     missing += x < 1.0;
     worst = std::min(worst, x);
     balanced = std::min(balanced, q > 0 ? topology::DihedralScore(a, b, c, d, q) : q);
+    topology::ExtremeDihedrals e;
+    q_term = std::min(q_term, q / topology::kTargetQ);
+    if (!topology::FindExtremeDihedrals(a, b, c, d, &e)) {
+      min_term = max_term = 0.0;
+      continue;
+    }
+    min_term = std::min(min_term, e.n[e.kmax].cross(e.n[e.lmax]).norm() / topology::kSinTargetMin);
+    if (e.cmin < 0)
+      max_term = std::min(max_term, e.n[e.kmin].cross(e.n[e.lmin]).norm() / topology::kSinTargetMax);
   }
-  return {missing, worst, balanced};
+  return {missing, worst, balanced, {q_term, min_term, max_term}};
 }
 
-// Whether mesh figure `a` is below `b` for aggressive mode: a lower worst targets measure (capped
-// at 1: above it a tet meets every target); where equal, a lower worst min(Q, S); where equal,
-// more tets missing the targets.
+// Whether mesh figure `a` is below `b` for aggressive mode: the three targets' worst terms
+// (each capped at 1: above it the target is met), lowest first, compared in turn; where the
+// lowest are the same within kSameTerm (as where an input wedge pins the smallest angle in both)
+// the next lowest decide, and so on. Where all are, a lower worst min(Q, S); where equal, more
+// tets missing the targets. (The lowest alone let a mesh pinned at a wedge lose Q and the max
+// angle elsewhere: gmsh_spheres, 9.69..157.24 deg Q 0.204 -> 9.69..161.30 deg Q 0.178.)
 bool BelowForTargets(const TargetsFigure& a, const TargetsFigure& b) {
-  const double ta = std::min(a.worst, 1.0), tb = std::min(b.worst, 1.0);
-  if (ta != tb) return ta < tb;
+  constexpr double kSameTerm = 1e-3;  // measure units: 0.03 deg at 10 deg, 0.0003 of Q
+  std::array<double, 3> ta = a.worst_term, tb = b.worst_term;
+  for (double& x : ta) x = std::min(x, 1.0);
+  for (double& x : tb) x = std::min(x, 1.0);
+  std::sort(ta.begin(), ta.end());
+  std::sort(tb.begin(), tb.end());
+  for (int i = 0; i < 3; ++i)
+    if (std::abs(ta[i] - tb[i]) > kSameTerm) return ta[i] < tb[i];
   if (a.worst_balanced != b.worst_balanced) return a.worst_balanced < b.worst_balanced;
   return a.missing > b.missing;
 }
