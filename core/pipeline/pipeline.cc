@@ -481,6 +481,33 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     ro.flips.interface_flips = options.interface_flips;
     ro.interface_operations = options.interface_flips;
     ro.flips.max_volume_change = std::max(0.0, 0.9 * options.max_volume_change - max_drift());
+    // A corner keeps its input point exactly; the curve from one corner to the other is the one
+    // whose polyline stays within the same bound of the segment between them (then so does
+    // every point of the segment).
+    const double near_sq = near2;
+    ro.curve_between = [&ctx, near_sq](const Vec3& a, const Vec3& b, int32_t* hint) -> int32_t {
+      const OriginalInterface& o = ctx.original;
+      const Vec3 mid = 0.5 * (a + b);
+      for (size_t c = 0; c < o.num_curves(); ++c) {
+        const std::vector<int32_t>& cv = o.curve_vertices(int32_t(c));
+        if (o.curve_closed(int32_t(c)) || cv.size() < 2) continue;
+        const Vec3 &p0 = o.points()[cv.front()], &p1 = o.points()[cv.back()];
+        if (!((p0 == a && p1 == b) || (p0 == b && p1 == a))) continue;
+        bool near = true;
+        for (int32_t x : cv)
+          near = near && (ClosestPointOnSegment(o.points()[x], a, b) - o.points()[x]).squaredNorm() <= near_sq;
+        if (!near) continue;
+        int32_t best = 0;
+        double best_d = 2e300;
+        for (size_t s = 0; s + 1 < cv.size(); ++s) {
+          const double d = (ClosestPointOnSegment(mid, o.points()[cv[s]], o.points()[cv[s + 1]]) - mid).squaredNorm();
+          if (d < best_d) best_d = d, best = int32_t(s);
+        }
+        *hint = best;
+        return int32_t(c);
+      }
+      return -1;
+    };
     InterfaceStructure work = ctx.iface;
     auto rr = RefineMesh(mesh, work, records, near_input, ro, ctx.cancelled, &neighbors);
     if (!rr.ok() && !ctx.cancelled()) return rr.status();

@@ -92,7 +92,7 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
     }
   }
   VertexClass nc;
-  int32_t parent = -1;
+  int32_t parent = -1, curve = -1, curve_hint = -1;
   if (interface_faces == 0) {
     nc = VertexClass::kInterior;
   } else {
@@ -100,13 +100,22 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
     if (ctx.flips->is_curve_edge(a, b)) {
       nc = VertexClass::kCurve;
       parent = cls[a] == VertexClass::kCurve ? a : cls[b] == VertexClass::kCurve ? b : -1;
+      // Between two corners (a label component of one tet has such edges only) no vertex has
+      // the curve's record: the curve is found from the corners.
+      if (parent < 0 && cls[a] == VertexClass::kFixed && cls[b] == VertexClass::kFixed &&
+          ctx.curve_between) {
+        curve = ctx.curve_between(m.points()[a], m.points()[b], &curve_hint);
+        if (curve < 0) return false;
+      } else if (parent < 0) {
+        return false;  // no vertex to inherit the input curve from
+      }
     } else {
       if (interface_faces != 2) return false;  // not inside one patch
       nc = VertexClass::kSurface;
       for (int32_t x : {a, b, third[0], third[1]})
         if (parent < 0 && x >= 0 && cls[x] == VertexClass::kSurface) parent = x;
+      if (parent < 0) return false;  // no vertex to inherit the input patch from
     }
-    if (parent < 0) return false;  // no vertex to inherit the input patch or curve from
   }
   const Vec3 pa = m.points()[a], pb = m.points()[b];
   const int32_t nv = BeginTrial(ctx, m, 0.5 * (pa + pb));
@@ -134,6 +143,7 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
   EndTrial(ctx, m);
   if (q == kRefused || q <= ctx.bound) return false;
   c->SetInsertion(VertexOp::kEdgeSplit, q, nv, pos, nc, parent, a, b);
+  c->curve = curve, c->curve_hint = curve_hint;
   return true;
 }
 

@@ -217,6 +217,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
   vctx.flips = &fctx;
   vctx.classes = &iface.vertex_class;
   vctx.near_input = near_input;
+  vctx.curve_between = options.curve_between;
   vctx.allow_contraction = options.contraction;
   vctx.interface_operations = options.interface_operations;
 
@@ -321,6 +322,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
     } else {
       iface.vertex_class.push_back(c.cls);
       records.PushCopyOf(c.parent, c.cls);
+      if (c.parent < 0 && c.curve >= 0) records.curve.back() = c.curve, records.hint.back() = c.curve_hint;
       if (c.cls == VertexClass::kCurve) {
         iface.curve_edges.erase(EdgeKey(c.split_a, c.split_b));
         iface.curve_edges.insert(EdgeKey(c.split_a, c.vertex));

@@ -19,6 +19,7 @@
 #include "core/interfaces/interface_structure.h"
 #include "core/mesh/adjacency.h"
 #include "core/mesh/segmented_mesh.h"
+#include "core/refinement/vertex_operation.h"
 #include "core/topology/topology.h"
 
 namespace tetflow {
@@ -54,6 +55,9 @@ struct RefineOptions {
   // After the passes, wedge division (refinement::EvalWedgeDivision) for each tet still over
   // 140 deg or under Q 0.3, worst first.
   bool wedge_division = true;
+  // The input curve between two corners, for splits of the curve edges joining them (null:
+  // those are refused).
+  refinement::CurveBetweenCorners curve_between;
   TopologyOptions flips;             // the flips' legality settings and the volume budget
   // Threads that evaluate bad tets side by side (0: OpenMP's default). The result does not
   // depend on it (RefineMesh).

@@ -45,6 +45,9 @@ struct VertexCandidate {
   int32_t parent = -1;
   int32_t target = -1;
   int32_t split_a = -1, split_b = -1;  // the split edge (curve edges are renamed)
+  // A new curve vertex with no curve vertex to inherit from (the split of an edge between two
+  // corners): its input curve and a segment of it to start closest-point walks from.
+  int32_t curve = -1, curve_hint = -1;
   // Per-label volume change (contractions on interfaces; splits change none).
   std::vector<std::pair<int32_t, double>> volume_delta;
 
@@ -52,7 +55,7 @@ struct VertexCandidate {
   void SetInsertion(VertexOp o, double q, int32_t nv, const Vec3& pos, VertexClass c,
                     int32_t parent_vertex, int32_t a = -1, int32_t b = -1) {
     op = o, min_q = q, vertex = nv, point = pos, cls = c, parent = parent_vertex;
-    target = -1, split_a = a, split_b = b;
+    target = -1, split_a = a, split_b = b, curve = -1, curve_hint = -1;
     volume_delta.clear();
   }
 };
@@ -61,10 +64,16 @@ struct VertexCandidate {
 // triangles (as points to test) against the removed vertex's input patch or curve.
 using NearInput = std::function<bool(int32_t removed_vertex, const Vec3& point)>;
 
+// The input curve that runs from the corner at `a` to the corner at `b` (corners never move)
+// within the interface bound of the segment (a, b), and in *hint a segment of it near the
+// segment's midpoint; -1 when there is none.
+using CurveBetweenCorners = std::function<int32_t(const Vec3& a, const Vec3& b, int32_t* hint)>;
+
 struct VertexOpContext {
   const FlipContext* flips = nullptr;       // mesh, measure, curve edges, volume budget
   const std::vector<VertexClass>* classes = nullptr;  // per vertex, new ones included
   NearInput near_input;                     // contractions on interfaces; null: refused there
+  CurveBetweenCorners curve_between;        // splits of corner-to-corner curve edges; null: refused
   bool allow_insertion = true;
   bool allow_contraction = true;
   bool interface_operations = true;         // on interfaces and the exterior boundary too

@@ -287,6 +287,69 @@ TEST(Refinement, WedgeDivisionDividesTheWedgeKeepingLabelsAndVolumes) {
   }
 }
 
+TEST(Refinement, SplitBetweenTwoCornersMakesACurveVertexOnTheCurveTheyBound) {
+  // One tet of label 2 inside a grid of label 1, its four neighbours labels 3..6: each of its
+  // faces lies on another interface, each edge on a curve, each vertex is a corner, so no curve
+  // vertex lies on its edges (poly52_medium's worst tet).
+  SegmentedMesh input = MakeLabeledGrid(3, 1.0, {});
+  int32_t lone = -1;
+  for (size_t t = 0; t < input.tets.size() && lone < 0; ++t) {
+    bool inside = true;
+    for (int32_t v : input.tets[t])
+      for (int k = 0; k < 3; ++k) inside = inside && input.points[v][k] > 0.5 && input.points[v][k] < 2.5;
+    if (inside) lone = int32_t(t);
+  }
+  ASSERT_GE(lone, 0);
+  input.labels[lone] = 2;
+  auto nb = BuildTetNeighbors(input);
+  ASSERT_TRUE(nb.ok());
+  for (int f = 0; f < 4; ++f) {
+    ASSERT_NE((*nb)[lone][f], kNoTet);
+    input.labels[(*nb)[lone][f]] = 3 + f;
+  }
+  auto s = MakeSetup(input);
+  const Tet tv = s->m.tet(lone);
+  for (int32_t v : tv) ASSERT_EQ(s->iface.vertex_class[v], VertexClass::kFixed);
+  int k = 0;
+  while (k < 6 && !s->flips.is_curve_edge(tv[kTetEdges[k][0]], tv[kTetEdges[k][1]])) ++k;
+  ASSERT_LT(k, 6);
+  const int32_t a = tv[kTetEdges[k][0]], b = tv[kTetEdges[k][1]];
+  topology::EdgeRing ring;
+  ASSERT_TRUE(topology::WalkEdgeRing(s->m, lone, kTetEdges[k][0], kTetEdges[k][1], &ring));
+  VertexCandidate c;
+  s->ctx.bound = topology::kRefused;  // any legal split
+  // Without a way to find the curve, there is no record for the new vertex: refused.
+  EXPECT_FALSE(refinement::EvalEdgeSplit(s->ctx, s->m, ring, &c));
+  const Vec3 pa = s->m.points()[a], pb = s->m.points()[b];
+  s->ctx.curve_between = [&](const Vec3& x, const Vec3& y, int32_t* hint) -> int32_t {
+    *hint = 0;
+    return (x == pa && y == pb) || (x == pb && y == pa) ? 7 : -1;
+  };
+  ASSERT_TRUE(refinement::EvalEdgeSplit(s->ctx, s->m, ring, &c));
+  EXPECT_EQ(c.cls, VertexClass::kCurve);
+  EXPECT_EQ(c.parent, -1);
+  EXPECT_EQ(c.curve, 7);
+  EXPECT_EQ(c.curve_hint, 0);
+  // On the segment between the corners (the curve they bound).
+  const Vec3 d = (pb - pa).normalized();
+  EXPECT_LT((c.point - pa - d.dot(c.point - pa) * d).norm(), 1e-12);
+  EXPECT_GT(d.dot(c.point - pa), 0.0);
+  EXPECT_LT(d.dot(c.point - pa), (pb - pa).norm());
+  for (size_t i = 0; i < c.new_tets.size(); ++i)
+    EXPECT_EQ(c.new_labels[i], s->m.label(c.old_tets[i / 2]));  // two new tets per old one
+  Apply(*s, c);
+  SegmentedMesh out = s->mesh;
+  s->m.Compact(out);
+  EXPECT_EQ(out.points.size(), input.points.size() + 1);
+  EXPECT_EQ(NotPositive(out), 0);
+  EXPECT_EQ(std::count(out.labels.begin(), out.labels.end(), 2), 2);  // the lone tet, halved
+  const auto vol0 = Volumes(input), vol1 = Volumes(out);
+  for (auto [l, v] : vol0) EXPECT_NEAR(vol1.at(l), v, 1e-12) << "label " << l;
+  const auto area0 = PairAreas(input), area1 = PairAreas(out);
+  ASSERT_EQ(area1.size(), area0.size());
+  for (auto [pair, area] : area0) EXPECT_NEAR(area1.at(pair), area, 1e-12);
+}
+
 TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
   PhantomOptions po;
   po.n = 6;
