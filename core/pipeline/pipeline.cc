@@ -565,6 +565,40 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
     default_rounds.reset();
   }
+  // Aggressive mode's last max-min step on Q alone, for the vertices of tets under Q 0.3: the
+  // targets measure lets a tet's Q fall as far as the worst term of its star, and where an input
+  // wedge pins that term (gmsh_wedges20: 20 deg, measure 0.81) Q ends under 0.3 though it could
+  // rise. It moves vertices only, so the positions (and the hints the moves updated) are kept
+  // and put back when the mesh it leaves is below the one before (BelowForTargets: on poly20
+  // Q 0.285 -> 0.302 costs 142.70 -> 145.25 deg, which is below).
+  auto polish_q = [&] {
+    const TargetsFigure before = MeasureTargets(mesh);
+    if (!(before.worst_term[0] < 1.0)) return;
+    const std::vector<Vec3> points = mesh.points, interior_snapshot = ctx.interior_snapshot;
+    const std::vector<int32_t> hint = ctx.hint;
+    const std::vector<char> interior_settled = ctx.interior_settled;
+    const std::string interior_key = ctx.interior_key;
+    InteriorOptions qo = io;
+    qo.objective = "worst";
+    qo.measure = "q";
+    qo.target_quality = topology::kTargetQ;
+    qo.iterations = 8;
+    bool kept = true;
+    run_step("polish_q", result.iterations, [&] {
+      StepOutcome s = InteriorSmoothing(ctx, qo);
+      if (!ctx.cancelled() && BelowForTargets(MeasureTargets(mesh), before)) {
+        mesh.points = points;
+        ctx.hint = hint;
+        ctx.interior_snapshot = interior_snapshot;
+        ctx.interior_settled = interior_settled;
+        ctx.interior_key = interior_key;
+        s.max_displacement = 0;
+        kept = false;
+      }
+      s.counters["polish_q_kept"] = kept;
+      return s;
+    });
+  };
   // Polish: the worst tets left after the topology step, judged by what users judge (the smallest
   // and largest dihedral angles as well as Q): the max-min step with the q+dihedral measure, only
   // on the vertices of tets scoring below polish_target (on poly52_medium about 1 s). Not with the
@@ -582,6 +616,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
     po.iterations = 8;
     run_step("polish", result.iterations, [&] { return InteriorSmoothing(ctx, po); });
+    if (aggressive && !reverted && ok && !ctx.cancelled()) polish_q();
   }
   // Last: every label's volume back to the input's. The topology step's interface operations and
   // the sliding of interface vertices spend the volume budget; the patches are shifted back, and

@@ -3,6 +3,8 @@
 // corner and refuses to leave a vertex's class; labels and patches are kept; numbering keeps the
 // surviving vertices first, in order; and the pipeline in aggressive mode beats default mode.
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <map>
 #include <set>
 
@@ -476,6 +478,58 @@ TEST(Refinement, AggressiveModeBeatsDefaultModeWithinTheFidelityBounds) {
   EXPECT_LT(ra->final.dihedral_max, std::max(rd->final.dihedral_max, 140.0));
   // Q counts as met at 0.3 (the targets measure trades Q above it for angles).
   EXPECT_GE(ra->final.q_min, std::min(0.3, rd->final.q_min));
+}
+
+// Aggressive mode's last step, a max-min on Q alone where Q is under 0.3, is kept only where
+// it leaves no target's worst term lower (each capped at 1, sorted, lowest first), and
+// otherwise gives the positions back; as a max-min it never lowers the worst Q.
+TEST(Refinement, AggressiveModesQPolishKeepsOnlyWhatLeavesNoTargetWorse) {
+  auto terms = [](const QualityStats& s) {
+    const double deg = M_PI / 180;
+    std::array<double, 3> t = {s.q_min / 0.3, std::sin(s.dihedral_min * deg) / std::sin(25 * deg),
+                               s.dihedral_max <= 90 ? 2.0 : std::sin(s.dihedral_max * deg) / std::sin(140 * deg)};
+    for (double& x : t) x = std::min(x, 1.0);
+    std::sort(t.begin(), t.end());
+    return t;
+  };
+  int ran = 0;
+  for (uint64_t seed : {1, 2, 3}) {
+    PhantomOptions po;
+    po.n = 6;
+    po.jitter = 0.35;
+    po.seed = seed;
+    SegmentedMesh mesh = MakeVoxelPhantom(po);
+    for (Vec3& p : mesh.points) p.z() *= 0.5;  // flattened: Q under 0.3 is left for the last step
+    ImproveOptions o;
+    o.mode = "aggressive";
+    o.threads = 2;
+    o.outer_iterations = 1;
+    o.aggressive_rounds = 1;
+    std::vector<StepReport> reports;
+    ASSERT_TRUE(Improve(mesh, o, [&](const StepReport& r) { reports.push_back(r); }).ok());
+    for (size_t i = 1; i < reports.size(); ++i) {
+      if (reports[i].step != "polish_q") continue;
+      ++ran;
+      const QualityStats &before = reports[i - 1].stats, &after = reports[i].stats;
+      ASSERT_EQ(reports[i - 1].step, "polish");
+      EXPECT_LT(before.q_min, 0.3);
+      EXPECT_GE(after.q_min, before.q_min);
+      if (reports[i].counters.at("polish_q_kept")) {
+        const auto a = terms(after), b = terms(before);
+        for (int k = 0; k < 3; ++k)
+          if (std::abs(a[k] - b[k]) > 1e-3) {
+            EXPECT_GT(a[k], b[k]) << "seed " << seed << " term " << k;
+            break;
+          }
+      } else {
+        EXPECT_EQ(after.q_min, before.q_min);
+        EXPECT_EQ(after.dihedral_min, before.dihedral_min);
+        EXPECT_EQ(after.dihedral_max, before.dihedral_max);
+        EXPECT_EQ(reports[i].max_displacement, 0);
+      }
+    }
+  }
+  EXPECT_GT(ran, 0);  // the step did run on some of these meshes
 }
 
 TEST(Refinement, AggressiveModeGivesTheSameMeshWhateverTheThreadCount) {
