@@ -565,39 +565,57 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
     default_rounds.reset();
   }
-  // Aggressive mode's last max-min step on Q alone, for the vertices of tets under Q 0.3: the
-  // targets measure lets a tet's Q fall as far as the worst term of its star, and where an input
-  // wedge pins that term (gmsh_wedges20: 20 deg, measure 0.81) Q ends under 0.3 though it could
-  // rise. It moves vertices only, so the positions (and the hints the moves updated) are kept
-  // and put back when the mesh it leaves is below the one before (BelowForTargets: on poly20
-  // Q 0.285 -> 0.302 costs 142.70 -> 145.25 deg, which is below).
-  auto polish_q = [&] {
-    const TargetsFigure before = MeasureTargets(mesh);
-    if (!(before.worst_term[0] < 1.0)) return;
-    const std::vector<Vec3> points = mesh.points, interior_snapshot = ctx.interior_snapshot;
-    const std::vector<int32_t> hint = ctx.hint;
-    const std::vector<char> interior_settled = ctx.interior_settled;
-    const std::string interior_key = ctx.interior_key;
+  // Aggressive mode's last steps, for the vertices of tets under Q 0.3: the max-min on Q alone,
+  // the targets polish again, and Q alone again. The targets measure lets a tet's Q fall as far
+  // as the worst term of its star, and where an input wedge pins that term (gmsh_wedges20:
+  // 20 deg, measure 0.81) Q ends under 0.3 though it could rise; Q alone raises it but may cost
+  // the max angle, which the targets polish from there wins back, mostly keeping Q (poly20:
+  // 0.285 at 142.70 deg -> 0.302 at 145.25 deg -> 0.295 at 142.70 deg). The steps move vertices
+  // only, so the positions (and the hints and settled flags the moves updated) of the best mesh
+  // so far (BelowForTargets) are kept, and put back after the last step where it is not that.
+  auto polish_q = [&](const InteriorOptions& po) {
+    TargetsFigure best = MeasureTargets(mesh);
+    if (!(best.worst_term[0] < 1.0)) return;
+    struct Positions {
+      std::vector<Vec3> points, interior_snapshot;
+      std::vector<int32_t> hint;
+      std::vector<char> interior_settled;
+      std::string interior_key;
+    };
+    auto save = [&] {
+      return Positions{mesh.points, ctx.interior_snapshot, ctx.hint, ctx.interior_settled, ctx.interior_key};
+    };
+    Positions kept = save();
     InteriorOptions qo = io;
     qo.objective = "worst";
     qo.measure = "q";
     qo.target_quality = topology::kTargetQ;
     qo.iterations = 8;
-    bool kept = true;
-    run_step("polish_q", result.iterations, [&] {
-      StepOutcome s = InteriorSmoothing(ctx, qo);
-      if (!ctx.cancelled() && BelowForTargets(MeasureTargets(mesh), before)) {
-        mesh.points = points;
-        ctx.hint = hint;
-        ctx.interior_snapshot = interior_snapshot;
-        ctx.interior_settled = interior_settled;
-        ctx.interior_key = interior_key;
-        s.max_displacement = 0;
-        kept = false;
-      }
-      s.counters["polish_q_kept"] = kept;
-      return s;
-    });
+    const InteriorOptions* steps[] = {&qo, &po, &qo};
+    constexpr int kSteps = 3;
+    const double q_term = best.worst_term[0];
+    bool last = false;
+    for (int i = 0; i < kSteps && !last && !ctx.cancelled(); ++i) {
+      run_step(steps[i] == &qo ? "polish_q" : "polish", result.iterations, [&] {
+        StepOutcome s = InteriorSmoothing(ctx, *steps[i]);
+        if (ctx.cancelled()) return s;
+        const TargetsFigure now = MeasureTargets(mesh);
+        const bool better = max_drift() <= 0.9 * options.max_volume_change && BelowForTargets(best, now);
+        if (better) best = now, kept = save();
+        // Where Q alone does not raise the worst Q (by BelowForTargets' 1e-3; an input wedge
+        // bounds it on poly52_medium), the steps after it have no gain to keep: done.
+        last = i == kSteps - 1 || (i == 0 && !(now.worst_term[0] > q_term + 1e-3));
+        if (!better && last) {  // back to the best
+          mesh.points = std::move(kept.points);
+          ctx.interior_snapshot = std::move(kept.interior_snapshot);
+          ctx.hint = std::move(kept.hint);
+          ctx.interior_settled = std::move(kept.interior_settled);
+          ctx.interior_key = std::move(kept.interior_key);
+        }
+        s.counters["best_so_far"] = better;
+        return s;
+      });
+    }
   };
   // Polish: the worst tets left after the topology step, judged by what users judge (the smallest
   // and largest dihedral angles as well as Q): the max-min step with the q+dihedral measure, only
@@ -616,7 +634,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
     po.iterations = 8;
     run_step("polish", result.iterations, [&] { return InteriorSmoothing(ctx, po); });
-    if (aggressive && !reverted && ok && !ctx.cancelled()) polish_q();
+    if (aggressive && !reverted && ok && !ctx.cancelled()) polish_q(po);
   }
   // Last: every label's volume back to the input's. The topology step's interface operations and
   // the sliding of interface vertices spend the volume budget; the patches are shifted back, and

@@ -480,10 +480,12 @@ TEST(Refinement, AggressiveModeBeatsDefaultModeWithinTheFidelityBounds) {
   EXPECT_GE(ra->final.q_min, std::min(0.3, rd->final.q_min));
 }
 
-// Aggressive mode's last step, a max-min on Q alone where Q is under 0.3, is kept only where
-// it leaves no target's worst term lower (each capped at 1, sorted, lowest first), and
-// otherwise gives the positions back; as a max-min it never lowers the worst Q.
-TEST(Refinement, AggressiveModesQPolishKeepsOnlyWhatLeavesNoTargetWorse) {
+// Aggressive mode's last steps where Q is under 0.3 (a max-min on Q alone, the targets polish,
+// Q alone again) end with the best mesh of the sequence: none of the targets' worst terms (each
+// capped at 1, sorted, lowest first) lower than where they started, and where a step is not
+// the best so far and nothing follows it, the best positions are put back. The max-min on Q
+// never lowers the worst Q.
+TEST(Refinement, AggressiveModesQPolishEndsWithTheBestMeshItMade) {
   auto terms = [](const QualityStats& s) {
     const double deg = M_PI / 180;
     std::array<double, 3> t = {s.q_min / 0.3, std::sin(s.dihedral_min * deg) / std::sin(25 * deg),
@@ -499,7 +501,7 @@ TEST(Refinement, AggressiveModesQPolishKeepsOnlyWhatLeavesNoTargetWorse) {
     po.jitter = 0.35;
     po.seed = seed;
     SegmentedMesh mesh = MakeVoxelPhantom(po);
-    for (Vec3& p : mesh.points) p.z() *= 0.5;  // flattened: Q under 0.3 is left for the last step
+    for (Vec3& p : mesh.points) p.z() *= 0.5;  // flattened: Q under 0.3 is left for the last steps
     ImproveOptions o;
     o.mode = "aggressive";
     o.threads = 2;
@@ -507,29 +509,34 @@ TEST(Refinement, AggressiveModesQPolishKeepsOnlyWhatLeavesNoTargetWorse) {
     o.aggressive_rounds = 1;
     std::vector<StepReport> reports;
     ASSERT_TRUE(Improve(mesh, o, [&](const StepReport& r) { reports.push_back(r); }).ok());
-    for (size_t i = 1; i < reports.size(); ++i) {
-      if (reports[i].step != "polish_q") continue;
-      ++ran;
-      const QualityStats &before = reports[i - 1].stats, &after = reports[i].stats;
-      ASSERT_EQ(reports[i - 1].step, "polish");
-      EXPECT_LT(before.q_min, 0.3);
-      EXPECT_GE(after.q_min, before.q_min);
-      if (reports[i].counters.at("polish_q_kept")) {
-        const auto a = terms(after), b = terms(before);
-        for (int k = 0; k < 3; ++k)
-          if (std::abs(a[k] - b[k]) > 1e-3) {
-            EXPECT_GT(a[k], b[k]) << "seed " << seed << " term " << k;
-            break;
-          }
-      } else {
-        EXPECT_EQ(after.q_min, before.q_min);
-        EXPECT_EQ(after.dihedral_min, before.dihedral_min);
-        EXPECT_EQ(after.dihedral_max, before.dihedral_max);
-        EXPECT_EQ(reports[i].max_displacement, 0);
+    size_t first = 0;  // the first polish_q
+    while (first < reports.size() && reports[first].step != "polish_q") ++first;
+    if (first == reports.size()) continue;
+    ++ran;
+    ASSERT_EQ(reports[first - 1].step, "polish");
+    const QualityStats& start = reports[first - 1].stats;
+    EXPECT_LT(start.q_min, 0.3);
+    EXPECT_GE(reports[first].stats.q_min, start.q_min);
+    size_t end = first;  // the last step of the sequence
+    while (end + 1 < reports.size() && (reports[end + 1].step == "polish" || reports[end + 1].step == "polish_q")) ++end;
+    EXPECT_LE(end - first, 2u);
+    const QualityStats& last = reports[end].stats;
+    const auto a = terms(last), b = terms(start);
+    for (int k = 0; k < 3; ++k)
+      if (std::abs(a[k] - b[k]) > 1e-3) {
+        EXPECT_GT(a[k], b[k]) << "seed " << seed << " term " << k;
+        break;
       }
+    // Put back to the start where no step was better: the same extremes.
+    bool any_better = false;
+    for (size_t i = first; i <= end; ++i) any_better |= reports[i].counters.at("best_so_far") != 0;
+    if (!any_better) {
+      EXPECT_EQ(last.q_min, start.q_min);
+      EXPECT_EQ(last.dihedral_min, start.dihedral_min);
+      EXPECT_EQ(last.dihedral_max, start.dihedral_max);
     }
   }
-  EXPECT_GT(ran, 0);  // the step did run on some of these meshes
+  EXPECT_GT(ran, 0);  // the steps did run on some of these meshes
 }
 
 TEST(Refinement, AggressiveModeGivesTheSameMeshWhateverTheThreadCount) {
