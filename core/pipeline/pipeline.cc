@@ -565,9 +565,9 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     }
     default_rounds.reset();
   }
-  // Aggressive mode's last steps, for the vertices of tets under Q 0.3: the max-min on Q alone,
-  // the targets polish again, and Q alone again. The targets measure lets a tet's Q fall as far
-  // as the worst term of its star, and where an input wedge pins that term (gmsh_wedges20:
+  // Aggressive mode's last steps, for the vertices of tets under Q 0.3: the max-min on Q alone
+  // and the targets polish in turn, five steps (with three poly35 kept Q 0.291, with five it
+  // reaches 0.302). The targets measure lets a tet's Q fall as far as the worst term of its star, and where an input wedge pins that term (gmsh_wedges20:
   // 20 deg, measure 0.81) Q ends under 0.3 though it could rise; Q alone raises it but may cost
   // the max angle, which the targets polish from there wins back, mostly keeping Q (poly20:
   // 0.285 at 142.70 deg -> 0.302 at 145.25 deg -> 0.295 at 142.70 deg). The steps move vertices
@@ -591,8 +591,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     qo.measure = "q";
     qo.target_quality = topology::kTargetQ;
     qo.iterations = 8;
-    const InteriorOptions* steps[] = {&qo, &po, &qo};
-    constexpr int kSteps = 3;
+    const InteriorOptions* steps[] = {&qo, &po, &qo, &po, &qo};
+    constexpr int kSteps = 5;
     const double q_term = best.worst_term[0];
     bool last = false;
     for (int i = 0; i < kSteps && !last && !ctx.cancelled(); ++i) {

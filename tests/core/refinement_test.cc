@@ -480,8 +480,8 @@ TEST(Refinement, AggressiveModeBeatsDefaultModeWithinTheFidelityBounds) {
   EXPECT_GE(ra->final.q_min, std::min(0.3, rd->final.q_min));
 }
 
-// Aggressive mode's last steps where Q is under 0.3 (a max-min on Q alone, the targets polish,
-// Q alone again) end with the best mesh of the sequence: none of the targets' worst terms (each
+// Aggressive mode's last steps where Q is under 0.3 (a max-min on Q alone and the targets polish,
+// in turn, five steps) end with the best mesh of the sequence: none of the targets' worst terms (each
 // capped at 1, sorted, lowest first) lower than where they started, and where a step is not
 // the best so far and nothing follows it, the best positions are put back. The max-min on Q
 // never lowers the worst Q.
@@ -519,7 +519,7 @@ TEST(Refinement, AggressiveModesQPolishEndsWithTheBestMeshItMade) {
     EXPECT_GE(reports[first].stats.q_min, start.q_min);
     size_t end = first;  // the last step of the sequence
     while (end + 1 < reports.size() && (reports[end + 1].step == "polish" || reports[end + 1].step == "polish_q")) ++end;
-    EXPECT_LE(end - first, 2u);
+    EXPECT_LE(end - first, 4u);
     const QualityStats& last = reports[end].stats;
     const auto a = terms(last), b = terms(start);
     for (int k = 0; k < 3; ++k)
