@@ -57,19 +57,16 @@ TargetsFigure MeasureTargets(const SegmentedMesh& m) {
     const Tet& v = m.tets[t];
     const Vec3 &a = m.points[v[0]], &b = m.points[v[1]], &c = m.points[v[2]], &d = m.points[v[3]];
     const double q = TetQ(m, size_t(t));
-    const double x = topology::TargetsMeasure(a, b, c, d, q);
+    // TargetsMeasure is the least of the three terms, 0 where they cannot be measured.
+    std::array<double, 3> term = {q / topology::kTargetQ, 0.0, 0.0};
+    const bool measured = topology::TargetsTerms(a, b, c, d, q, &term);
+    const double x = measured ? std::min({term[0], term[1], term[2]}) : 0.0;
     missing += x < 1.0;
     worst = std::min(worst, x);
     balanced = std::min(balanced, q > 0 ? topology::DihedralScore(a, b, c, d, q) : q);
-    topology::ExtremeDihedrals e;
-    q_term = std::min(q_term, q / topology::kTargetQ);
-    if (!topology::FindExtremeDihedrals(a, b, c, d, &e)) {
-      min_term = max_term = 0.0;
-      continue;
-    }
-    min_term = std::min(min_term, e.n[e.kmax].cross(e.n[e.lmax]).norm() / topology::kSinTargetMin);
-    if (e.cmin < 0)
-      max_term = std::min(max_term, e.n[e.kmin].cross(e.n[e.lmin]).norm() / topology::kSinTargetMax);
+    q_term = std::min(q_term, term[0]);
+    min_term = std::min(min_term, term[1]);
+    max_term = std::min(max_term, term[2]);
   }
   return {missing, worst, balanced, {q_term, min_term, max_term}};
 }
@@ -78,8 +75,8 @@ TargetsFigure MeasureTargets(const SegmentedMesh& m) {
 // (each capped at 1: above it the target is met), lowest first, compared in turn; where the
 // lowest are the same within kSameTerm (as where an input wedge pins the smallest angle in both)
 // the next lowest decide, and so on. Where all are, a lower worst min(Q, S); where equal, more
-// tets missing the targets. (The lowest alone let a mesh pinned at a wedge lose Q and the max
-// angle elsewhere: gmsh_spheres, 9.69..157.24 deg Q 0.204 -> 9.69..161.30 deg Q 0.178.)
+// tets missing the targets. (The lowest alone lets a mesh pinned at a wedge lose Q and the max
+// angle elsewhere.)
 bool BelowForTargets(const TargetsFigure& a, const TargetsFigure& b) {
   constexpr double kSameTerm = 1e-3;  // measure units: 0.03 deg at 10 deg, 0.0003 of Q
   std::array<double, 3> ta = a.worst_term, tb = b.worst_term;
@@ -566,13 +563,12 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     default_rounds.reset();
   }
   // Aggressive mode's last steps, for the vertices of tets under Q 0.3: the max-min on Q alone
-  // and the targets polish in turn, five steps (with three poly35 kept Q 0.291, with five it
-  // reaches 0.302). The targets measure lets a tet's Q fall as far as the worst term of its star, and where an input wedge pins that term (gmsh_wedges20:
-  // 20 deg, measure 0.81) Q ends under 0.3 though it could rise; Q alone raises it but may cost
-  // the max angle, which the targets polish from there wins back, mostly keeping Q (poly20:
-  // 0.285 at 142.70 deg -> 0.302 at 145.25 deg -> 0.295 at 142.70 deg). The steps move vertices
-  // only, so the positions (and the hints and settled flags the moves updated) of the best mesh
-  // so far (BelowForTargets) are kept, and put back after the last step where it is not that.
+  // and the targets polish in turn, five steps. The targets measure lets a tet's Q fall as far as
+  // the worst term of its star, and where an input wedge pins that term Q ends under 0.3 though
+  // it could rise; Q alone raises it but may cost the max angle, which the targets polish from
+  // there wins back, mostly keeping Q. The steps move vertices only, so the positions (and the
+  // hints and settled flags the moves updated) of the best mesh so far (BelowForTargets) are
+  // kept, and put back after the last step where it is not that.
   auto polish_q = [&](const InteriorOptions& po) {
     TargetsFigure best = MeasureTargets(mesh);
     if (!(best.worst_term[0] < 1.0)) return;
@@ -603,7 +599,7 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
         const bool better = max_drift() <= 0.9 * options.max_volume_change && BelowForTargets(best, now);
         if (better) best = now, kept = save();
         // Where Q alone does not raise the worst Q (by BelowForTargets' 1e-3; an input wedge
-        // bounds it on poly52_medium), the steps after it have no gain to keep: done.
+        // can bound it), the steps after it have no gain to keep: done.
         last = i == kSteps - 1 || (i == 0 && !(now.worst_term[0] > q_term + 1e-3));
         if (!better && last) {  // back to the best
           mesh.points = std::move(kept.points);

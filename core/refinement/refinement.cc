@@ -33,9 +33,8 @@ using topology::MutableMesh;
 constexpr double kMargin = 1e-4;
 
 // Wedge division's costly search (about 50 max-min placements a tet) for at most this many
-// tets a round, the worst first: the pass is for the mesh's extremes. The shared corpus and the
-// unseen meshes have at most a few hundred candidates; poly52_large has 5 827 in its first
-// round, where its extremes are set by input wedges.
+// tets a round, the worst first: the pass is for the mesh's extremes, and on large meshes most
+// candidates are far from them.
 constexpr size_t kMaxWedgeCandidates = 1024;
 
 int64_t CpuMicros() {
@@ -165,9 +164,9 @@ void EvaluateTet(MutableMesh& m, const topology::FlipContext& fctx, const Refine
     lap(kContract);
   }
   // An interior face's split is the cavity of its two tets with the vertex at its max-min
-  // position, which the cavity insertion from that face also tries (and grows further); on
-  // poly52_medium 23 of 2 271 interior insertions were face splits, for 8 % of the evaluation
-  // time. Interface faces are split here only: their cavity keeps the vertex at the centroid.
+  // position, which the cavity insertion from that face also tries (and grows further), so it
+  // rarely wins and costs evaluation time. Interface faces are split here only: their cavity
+  // keeps the vertex at the centroid.
   for (int f = 0; f < 4; ++f) {
     const int32_t u = m.neighbor(t, f);
     if (options.cavity_insertion && u != kNoTet && m.label(u) == m.label(t)) continue;

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 
@@ -96,13 +97,22 @@ inline double DihedralScore(const Vec3& a, const Vec3& b, const Vec3& c, const V
 inline constexpr double kTargetQ = 0.3;
 inline constexpr double kSinTargetMin = 0.42261826174069944;  // sin(25 deg)
 inline constexpr double kSinTargetMax = 0.64278760968653925;  // sin(140 deg)
-inline double TargetsMeasure(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d,
-                             double q) {
+// T's three terms {Q / 0.3, sin(theta_min) / sin(25 deg), sin(theta_max) / sin(140 deg)};
+// false (terms unset) where the tet has no dihedral angles to measure (degenerate).
+inline bool TargetsTerms(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d, double q,
+                         std::array<double, 3>* terms) {
   ExtremeDihedrals x;
-  if (!FindExtremeDihedrals(a, b, c, d, &x)) return 0.0;
+  if (!FindExtremeDihedrals(a, b, c, d, &x)) return false;
   const double t_min = x.n[x.kmax].cross(x.n[x.lmax]).norm() / kSinTargetMin;
   const double t_max = (x.cmin >= 0 ? 1.0 : x.n[x.kmin].cross(x.n[x.lmin]).norm()) / kSinTargetMax;
-  return std::min({q / kTargetQ, t_min, t_max});
+  *terms = {q / kTargetQ, t_min, t_max};
+  return true;
+}
+inline double TargetsMeasure(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d,
+                             double q) {
+  std::array<double, 3> t;
+  if (!TargetsTerms(a, b, c, d, q, &t)) return 0.0;
+  return std::min({t[0], t[1], t[2]});
 }
 
 // The measure of tet (a, b, c, d) (positive orientation assumed; an inverted tet's Q < 0).
