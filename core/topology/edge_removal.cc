@@ -26,7 +26,7 @@ void FillOld(const EdgeRing& ring, Candidate* c) {
 }  // namespace
 
 double BestTriangulation(const std::vector<Vec3>& p, int32_t a, int32_t b, const int32_t* poly,
-                         int n, PolygonTriangulation* out, FlipMeasure measure) {
+                         int n, PolygonTriangulation* out, FlipMeasure measure, double worth) {
   out->n_tri = 0;
   out->apex_of_closing = -1;
   if (n < 3 || n > kMaxPoly) return kRefused;
@@ -39,11 +39,13 @@ double BestTriangulation(const std::vector<Vec3>& p, int32_t a, int32_t b, const
       double bq = kRefused;
       int bk = -1;
       for (int k = i + 1; k < j; ++k) {
+        // A split at most `worth` is of no interest (kRefused where nothing is above it).
+        const double beat = std::max(bq, worth);
         const double sub = std::min(best[i][k], best[k][j]);
-        if (!(sub > bq)) continue;  // cannot beat the best split so far
-        const double q1 = NewTetQuality(p, Tet{poly[i], poly[k], poly[j], b}, measure);
-        if (!(q1 > bq)) continue;
-        const double q2 = NewTetQuality(p, Tet{poly[i], poly[j], poly[k], a}, measure);
+        if (!(sub > beat)) continue;  // cannot beat the best split so far
+        const double q1 = NewTetQuality(p, Tet{poly[i], poly[k], poly[j], b}, measure, beat);
+        if (!(q1 > beat)) continue;
+        const double q2 = NewTetQuality(p, Tet{poly[i], poly[j], poly[k], a}, measure, beat);
         const double q = std::min(sub, std::min(q1, q2));
         if (q > bq) {
           bq = q;
@@ -79,7 +81,7 @@ bool EvalEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candidate* c)
   if (ctx.is_curve_edge(ring.a, ring.b)) return false;
   PolygonTriangulation tr;
   const double q = BestTriangulation(m.points(), ring.a, ring.b, ring.verts.data(), ring.nt, &tr,
-                                     m.measure());
+                                     m.measure(), ctx.worth);
   if (q == kRefused) return false;
   c->op = Op::kEdgeRemoval;
   FillOld(ring, c);
@@ -128,8 +130,8 @@ bool EvalInterfaceEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Cand
   const auto& p = m.points();
   PolygonTriangulation t1, t2;
   double q1 = 2.0, q2 = 2.0;
-  if (n1 > 2 && (q1 = BestTriangulation(p, a, b, poly1, n1, &t1, m.measure())) == kRefused) return false;
-  if (n2 > 2 && (q2 = BestTriangulation(p, a, b, poly2, n2, &t2, m.measure())) == kRefused) return false;
+  if (n1 > 2 && (q1 = BestTriangulation(p, a, b, poly1, n1, &t1, m.measure(), ctx.worth)) == kRefused) return false;
+  if (n2 > 2 && (q2 = BestTriangulation(p, a, b, poly2, n2, &t2, m.measure(), ctx.worth)) == kRefused) return false;
   // Old interface triangles (a, b, c) and (a, b, d), new (a, c, d) and (b, c, d); all seen from
   // label l1 (towards a vertex of a half-1 tet, or away from a half-2 one).
   const bool from2 = n1 == 2;
@@ -162,7 +164,7 @@ bool EvalBoundaryEdgeRemoval(const FlipContext& ctx, const EdgeRing& ring, Candi
   const int32_t* poly = ring.verts.data();
   const int32_t a = ring.a, b = ring.b;
   PolygonTriangulation tr;
-  const double q = BestTriangulation(m.points(), a, b, poly, n, &tr, m.measure());
+  const double q = BestTriangulation(m.points(), a, b, poly, n, &tr, m.measure(), ctx.worth);
   if (q == kRefused) return false;
   const int32_t apex = poly[tr.apex_of_closing];
   const SideTriangle tris[4] = {{a, b, poly[0], poly[1]},

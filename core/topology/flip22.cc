@@ -24,8 +24,8 @@ bool EvalFlip22(const FlipContext& ctx, const EdgeRing& ring, Candidate* c) {
   c->new_tets[0] = {v0, v1, v2, b};
   c->new_tets[1] = {v0, v2, v1, a};
   c->new_labels[0] = c->new_labels[1] = label;
-  const double q = std::min(NewTetQuality(m.points(), c->new_tets[0], m.measure()),
-                            NewTetQuality(m.points(), c->new_tets[1], m.measure()));
+  double q = NewTetQuality(m.points(), c->new_tets[0], m.measure(), ctx.worth);
+  if (q != kRefused) q = std::min(q, NewTetQuality(m.points(), c->new_tets[1], m.measure(), ctx.worth));
   if (q == kRefused) return false;
   if (!CheckVolumeBudget(ctx, c)) return false;
   c->min_q = q;

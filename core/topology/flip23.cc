@@ -29,7 +29,7 @@ bool EvalFlip23(const FlipContext& ctx, int32_t t, int face, Candidate* c) {
   double q = 2.0;
   for (int i = 0; i < 3; ++i) {
     c->new_labels[i] = m.label(t);
-    q = std::min(q, NewTetQuality(m.points(), c->new_tets[i], m.measure()));
+    q = std::min(q, NewTetQuality(m.points(), c->new_tets[i], m.measure(), ctx.worth));
     if (q == kRefused) return false;
   }
   c->min_q = q;

@@ -20,7 +20,10 @@ bool EvalFlip44(const FlipContext& ctx, const EdgeRing& ring, Candidate* c) {
     tets[d] = {Tet{x, y, z, ring.b}, Tet{x, z, y, ring.a}, Tet{x, z, w, ring.b},
                Tet{x, w, z, ring.a}};
     double q = 2.0;
-    for (const Tet& t : tets[d]) q = std::min(q, NewTetQuality(p, t, m.measure()));
+    for (const Tet& t : tets[d]) {
+      q = std::min(q, NewTetQuality(p, t, m.measure(), std::max(ctx.worth, best)));
+      if (q == kRefused) break;  // (at most the other diagonal's, or of no interest)
+    }
     if (q > best) {
       best = q;
       best_diag = d;

@@ -12,10 +12,22 @@
 
 namespace tetflow::topology {
 
-double NewTetQuality(const std::vector<Vec3>& p, const Tet& t, FlipMeasure measure) {
+double NewTetQuality(const std::vector<Vec3>& p, const Tet& t, FlipMeasure measure,
+                     double worth) {
   const Vec3 &a = p[t[0]], &b = p[t[1]], &c = p[t[2]], &d = p[t[3]];
+  if (worth == kRefused || measure == FlipMeasure::kTargets) {  // (kTargets may exceed Q)
+    if (CertainOrientation(a, b, c, d) <= 0) return kRefused;
+    const double m = TetFlipMeasure(measure, a, b, c, d);
+    return worth == kRefused || m > worth ? m : kRefused;
+  }
+  // kQ and kQDihedral (min(Q, S)) are at most Q; where Q is above `worth`, the same arithmetic
+  // as TetFlipMeasure.
+  const double q = LiuJoeQ(a, b, c, d);
+  if (!(q > worth)) return kRefused;
   if (CertainOrientation(a, b, c, d) <= 0) return kRefused;
-  return TetFlipMeasure(measure, a, b, c, d);
+  if (measure == FlipMeasure::kQ) return q;
+  const double m = DihedralScore(a, b, c, d, q);
+  return m > worth ? m : kRefused;
 }
 
 const char* OpName(Op op) {

@@ -17,9 +17,12 @@ inline constexpr double kRefused = -std::numeric_limits<double>::infinity();
 
 // The measure (Liu-Joe Q, or min(Q, dihedral score): flip_measure.h) of a tet the operation
 // would create, or kRefused when its orientation is not certainly positive
-// (CertainOrientation: an uncertain sign counts as inverted).
+// (CertainOrientation: an uncertain sign counts as inverted). With `worth` (FlipContext::worth)
+// the measure is exact where it is above `worth`, and kRefused where it is not: a tet whose Q
+// is at most `worth` is answered without its orientation and dihedral angles (the measure is
+// at most Q).
 double NewTetQuality(const std::vector<Vec3>& p, const Tet& t,
-                     FlipMeasure measure = FlipMeasure::kQDihedral);
+                     FlipMeasure measure = FlipMeasure::kQDihedral, double worth = kRefused);
 
 enum class Op : uint8_t {
   kNone,
@@ -87,6 +90,12 @@ struct FlipContext {
   // cos of the dihedral floor, or > 1 for none: an operation may not make the smallest dihedral
   // angle of its tets smaller than min(the old tets' smallest, the floor).
   double dihedral_floor_cos = 2;
+  // Candidates whose worst new tet is at most this are of no interest (BestOperation: the bad
+  // tet's measure, then the best candidate's): evaluators may refuse them or report any worst
+  // at most this. Where the worst is above it, it is exact, and so is every choice an evaluator
+  // makes among options above it (max and min keep "above worth" and the values there), so the
+  // best candidate is the one the full evaluation picks whenever it beats the bad tet.
+  double worth = kRefused;
   const VolumeBudget* budget = nullptr;
   // If given, every question asked of the budget and its answer is appended here (the sweep's
   // parallel evaluation checks at commit time that the budget would still answer the same).

@@ -72,7 +72,7 @@ bool EvalMultiFaceRemoval(const FlipContext& ctx, int32_t t, int face, Candidate
     double v = 2.0;
     for (int k = i == 0 ? 0 : 1; k < 3; ++k) {
       const int32_t x = f[i].v[k], y = f[i].v[(k + 1) % 3];
-      const double q = NewTetQuality(p, Tet{x, y, a, b}, m.measure());
+      const double q = NewTetQuality(p, Tet{x, y, a, b}, m.measure(), ctx.worth);
       const int ch = f[i].child[k];
       f[i].take[k] = ch >= 0 && f[ch].value > q;
       v = std::min(v, f[i].take[k] ? f[ch].value : q);

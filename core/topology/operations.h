@@ -58,7 +58,7 @@ bool SingleTetHalfRemovable(const MutableMesh& m, int32_t t, int32_t a, int32_t 
 // b), each triangle (p, q, r) making the tets (p, q, r, b) and (p, r, q, a). Returns the worst
 // Q of the best triangulation (kRefused when none is valid) and writes its n - 2 triangles as
 // polygon indices; `apex_of_closing` receives the apex of the triangle on the side
-// (poly[0], poly[n-1]).
+// (poly[0], poly[n-1]). With `worth` (FlipContext::worth), a worst at most `worth` is kRefused.
 struct PolygonTriangulation {
   int n_tri = 0;
   std::array<std::array<int, 3>, kMaxRing> tri;
@@ -66,7 +66,7 @@ struct PolygonTriangulation {
 };
 double BestTriangulation(const std::vector<Vec3>& p, int32_t a, int32_t b, const int32_t* poly,
                          int n, PolygonTriangulation* out,
-                         FlipMeasure measure = FlipMeasure::kQDihedral);
+                         FlipMeasure measure = FlipMeasure::kQDihedral, double worth = kRefused);
 
 // Appends the tets of triangulation `tr` of `poly` with `label` to c->new_tets.
 void EmitTriangulation(int32_t a, int32_t b, const int32_t* poly, const PolygonTriangulation& tr,

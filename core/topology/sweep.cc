@@ -35,12 +35,17 @@ FlipContext MakeFlipContext(const MutableMesh& m, const InterfaceStructure& ifac
 }
 
 void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best,
-                   std::vector<Candidate>* all) {
+                   std::vector<Candidate>* all, bool lifts_only) {
   const MutableMesh& m = *ctx_in.mesh;
   // Operations that move an interface spend the per-label volume budget: only for tets below
   // the surface threshold, so that it goes to the tets the targets judge.
   FlipContext ctx = ctx_in;
   if (!(m.quality(t) < ctx.surface_threshold)) ctx.interface_flips = false;
+  // With `lifts_only` and without `all`, only a candidate that beats t and the best so far
+  // matters: the evaluators may cut the others short (FlipContext::worth). The one chosen is
+  // the same whenever it lifts t, and when none lifts, none does with `worth` either.
+  const bool cut = lifts_only && !all;
+  ctx.worth = cut ? m.quality(t) : kRefused;
   best->op = Op::kNone;
   best->min_q = kRefused;
   Candidate c;
@@ -60,7 +65,10 @@ void BestOperation(const FlipContext& ctx_in, int32_t t, Candidate* best,
   auto consider = [&](bool ok) {
     ok = ok && above_floor();
     if (ok && all) all->push_back(c);
-    if (ok && c.min_q > best->min_q) *best = c;
+    if (ok && c.min_q > best->min_q) {
+      *best = c;
+      if (cut) ctx.worth = std::max(ctx.worth, c.min_q);
+    }
     c.uncovered_become_exterior = false;
     c.n_vol = 0;
   };
@@ -245,7 +253,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
             e.budget.clear();
             FlipContext c = ctx;
             c.budget_log = &e.budget;
-            BestOperation(c, order[i], &e.best);
+            BestOperation(c, order[i], &e.best, nullptr, /*lifts_only=*/true);
             e.done = true;
           });
           cpu += ThreadCpuSeconds() - cpu0;
@@ -273,7 +281,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
           best = e.best;
           ++reused;
         } else {
-          BestOperation(ctx, t, &best);
+          BestOperation(ctx, t, &best, nullptr, /*lifts_only=*/true);
           ++redone;
         }
         const bool lifts = best.op != Op::kNone && best.min_q > m.quality(t);

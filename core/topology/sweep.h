@@ -42,8 +42,11 @@ FlipContext MakeFlipContext(const MutableMesh& m, const InterfaceStructure& ifac
 
 // The best legal operation removing a face or an edge of tet t (Algorithm 1 steps a-c);
 // c->op == Op::kNone when there is none. `all`, if given, receives every legal candidate.
+// `lifts_only` (ignored with `all`): the caller uses the result only when its worst beats t's
+// measure, so candidates that cannot are cut short; then *c is exact when it beats t, and
+// when nothing does, it is Op::kNone or some candidate no better than t.
 void BestOperation(const FlipContext& ctx, int32_t t, Candidate* c,
-                   std::vector<Candidate>* all = nullptr);
+                   std::vector<Candidate>* all = nullptr, bool lifts_only = false);
 
 // Runs the sweeps on `m`. Counters: one per operation name, "attempts" (bad tets examined),
 // "passes". `touched`, if given, receives per vertex 1 when an operation's cavity had it or it
