@@ -49,28 +49,70 @@ OriginalInterface::OriginalInterface(const std::vector<Vec3>& points, const Inte
   std::vector<int64_t> fill(vtri_offsets_.begin(), vtri_offsets_.end() - 1);
   for (int32_t t = 0; t < int32_t(triangles_.size()); ++t)
     for (int32_t v : triangles_[t]) vtri_[fill[v]++] = t;
-  // The walk's data laid out for it (its cost is memory latency): per vertex, its fan as
-  // consecutive records with each triangle's bounding sphere (centroid and largest corner
-  // distance, padded by 1e-9 of the coordinates' magnitude so that a skipped triangle is
-  // farther than the best by more than any rounding of the distances compared) and patch; per
-  // triangle, its corners' indices and positions in one record.
-  // (Both loops fill independent records: in parallel.)
-  tri_.resize(triangles_.size());
-  const int64_t ntri = int64_t(triangles_.size()), nfan = int64_t(vtri_.size());
+  // The walk's data laid out for it (its cost is memory latency): per triangle, its corners'
+  // indices and positions in one record, and its ring of candidates (original_interface.h), so
+  // that the walk neither filters by patch nor looks for repeats in its first round.
+  // A candidate's bounding sphere: centroid and largest corner distance, padded by 1e-9 of the
+  // coordinates' magnitude so that a skipped triangle is farther than the best by more than any
+  // rounding of the distances compared; stored in floats with the radius rounded up past the
+  // centre's rounding, so the float sphere holds the double one (it skips no more).
+  // (The loops fill independent records: in parallel.)
+  const int64_t ntri = int64_t(triangles_.size());
+  tri_.resize(ntri);
+  std::vector<RingRecord> sphere(ntri);
 #pragma omp parallel for schedule(static) if (ntri > 16384)
   for (int64_t t = 0; t < ntri; ++t) {
     const Tri& tr = triangles_[t];
     for (int k = 0; k < 3; ++k) tri_[t].v[k] = tr[k], tri_[t].p[k] = points_[tr[k]];
-  }
-  fan_.resize(vtri_.size());
-#pragma omp parallel for schedule(static) if (nfan > 16384)
-  for (int64_t k = 0; k < nfan; ++k) {
-    const int32_t t = vtri_[k];
-    const Tri& tr = triangles_[t];
     const Vec3 c = (points_[tr[0]] + points_[tr[1]] + points_[tr[2]]) / 3.0;
     double r = 0;
     for (int32_t u : tr) r = std::max(r, (points_[u] - c).norm());
-    fan_[k] = {{c.x(), c.y(), c.z()}, r + 1e-9 * (c.lpNorm<Eigen::Infinity>() + r), t, triangle_patch_[t]};
+    r += 1e-9 * (c.lpNorm<Eigen::Infinity>() + r);
+    RingRecord& s = sphere[t];
+    for (int k = 0; k < 3; ++k) s.c[k] = float(c[k]);
+    const Vec3 moved(double(s.c[0]) - c[0], double(s.c[1]) - c[1], double(s.c[2]) - c[2]);
+    s.r = std::nextafter(float((r + moved.norm()) * (1 + 1e-6)), std::numeric_limits<float>::infinity());
+    s.t = int32_t(t);
+  }
+  // The ring of s, written to `out` (room for the three fans); returns its size and sets *same
+  // to the count of s's patch.
+  auto ring_of = [&](int64_t s, RingRecord* out, int32_t* same) {
+    int n = 0;
+    for (int pass = 0; pass < 2; ++pass) {
+      for (int32_t corner : triangles_[s])
+        for (int64_t k = vtri_offsets_[corner]; k < vtri_offsets_[corner + 1]; ++k) {
+          const int32_t t = vtri_[k];
+          if (t == s || (triangle_patch_[t] == triangle_patch_[s]) != (pass == 0)) continue;
+          bool repeat = false;
+          for (int j = 0; j < n && !repeat; ++j) repeat = out[j].t == t;
+          if (!repeat) out[n++] = sphere[t];
+        }
+      if (pass == 0) *same = n;
+    }
+    return n;
+  };
+  auto fans_size = [&](int64_t s) {
+    int64_t m = 0;
+    for (int32_t corner : triangles_[s]) m += vtri_offsets_[corner + 1] - vtri_offsets_[corner];
+    return m;
+  };
+  ring_offsets_.assign(ntri + 1, 0);
+  ring_same_.resize(ntri);
+#pragma omp parallel if (ntri > 16384)
+  {
+    std::vector<RingRecord> buf;
+#pragma omp for schedule(static)
+    for (int64_t s = 0; s < ntri; ++s) {
+      buf.resize(fans_size(s));
+      ring_offsets_[s + 1] = ring_of(s, buf.data(), &ring_same_[s]);
+    }
+  }
+  for (int64_t s = 0; s < ntri; ++s) ring_offsets_[s + 1] += ring_offsets_[s];
+  ring_.resize(ring_offsets_[ntri]);
+#pragma omp parallel for schedule(static) if (ntri > 16384)
+  for (int64_t s = 0; s < ntri; ++s) {
+    int32_t same;
+    ring_of(s, ring_.data() + ring_offsets_[s], &same);
   }
   vertex_curve_pos_.assign(n, -1);
   for (const auto& c : curves_)
@@ -105,7 +147,8 @@ double OriginalInterface::WalkPatch(int32_t patch, const Vec3& p, int32_t* hint,
     return best_d;
   }
   // Triangles already measured in this walk (the rings of neighbouring triangles overlap): a
-  // repeat would give the same distance, so skipping it does not change the result.
+  // repeat would give the same distance, so skipping it does not change the result. The first
+  // round's ring has no repeats; it is only recorded for the later rounds.
   constexpr int kSeen = 96;
   int32_t seen[kSeen];
   int nseen = 0;
@@ -113,32 +156,37 @@ double OriginalInterface::WalkPatch(int32_t patch, const Vec3& p, int32_t* hint,
   double best_r = std::sqrt(best_d);
   for (int round = 0; round < 16; ++round) {
     const int32_t start = best;
-    for (int32_t corner : tri_[start].v)
-      for (int64_t k = vtri_offsets_[corner]; k < vtri_offsets_[corner + 1]; ++k) {
-        const FanRecord& f = fan_[k];
-        const int32_t t = f.t;
-        if (t == start || f.patch != patch) continue;
+    // A start of another patch (a hint from elsewhere) takes its whole ring, filtered.
+    const bool own = triangle_patch_[start] == patch;
+    const int64_t k0 = ring_offsets_[start];
+    const int64_t k1 = own ? k0 + ring_same_[start] : ring_offsets_[start + 1];
+    for (int64_t k = k0; k < k1; ++k) {
+      const RingRecord& f = ring_[k];
+      const int32_t t = f.t;
+      if (!own && triangle_patch_[t] != patch) continue;
+      if (round > 0) {
         bool done = false;
         for (int j = 0; j < nseen && !done; ++j) done = seen[j] == t;
         if (done) continue;
-        if (nseen < kSeen) seen[nseen++] = t;
-        // A triangle whose bounding sphere is farther than the best cannot be as close (best_d
-        // only decreases: it stays skipped).
-        const double dx = p.x() - f.c[0], dy = p.y() - f.c[1], dz = p.z() - f.c[2];
-        const double reach = f.r + best_r;
-        if (dx * dx + dy * dy + dz * dz > reach * reach) continue;
-        const TriRecord& tr = tri_[t];
-        const Vec3 q = ClosestPointOnTriangle(p, tr.p[0], tr.p[1], tr.p[2]);
-        const double d = (q - p).squaredNorm();
-        if (d < best_d || (d == best_d && t < best)) {
-          best_d = d, best = t, best_point = q, best_r = std::sqrt(d);
-          if (stop(best_d)) {
-            *hint = best;
-            *point = best_point;
-            return best_d;
-          }
+      }
+      if (nseen < kSeen) seen[nseen++] = t;
+      // A triangle whose bounding sphere is farther than the best cannot be as close (best_d
+      // only decreases: it stays skipped).
+      const double dx = p.x() - double(f.c[0]), dy = p.y() - double(f.c[1]), dz = p.z() - double(f.c[2]);
+      const double reach = double(f.r) + best_r;
+      if (dx * dx + dy * dy + dz * dz > reach * reach) continue;
+      const TriRecord& tr = tri_[t];
+      const Vec3 q = ClosestPointOnTriangle(p, tr.p[0], tr.p[1], tr.p[2]);
+      const double d = (q - p).squaredNorm();
+      if (d < best_d || (d == best_d && t < best)) {
+        best_d = d, best = t, best_point = q, best_r = std::sqrt(d);
+        if (stop(best_d)) {
+          *hint = best;
+          *point = best_point;
+          return best_d;
         }
       }
+    }
     if (best == start) break;
   }
   *hint = best;

@@ -55,13 +55,19 @@ class OriginalInterface {
     int32_t v[3];
     Vec3 p[3];
   };
-  struct FanRecord {  // one triangle of a vertex's fan: bounding sphere, index, patch
-    double c[3];
-    double r;
-    int32_t t, patch;
+  struct RingRecord {  // a candidate of a walk: a triangle and its bounding sphere, in floats
+    float c[3];
+    float r;
+    int32_t t;
   };
   std::vector<TriRecord> tri_;
-  std::vector<FanRecord> fan_;  // indexed like vtri_
+  // Per triangle s, the walk's candidates from s: the triangles of its corners' fans, in the
+  // order corner by corner, fan by fan, each once, s left out; those of s's patch first (the
+  // first ring_same_[s] records), then the others, each part in that order. Each record holds
+  // the candidate's bounding sphere, so that the walk reads one consecutive run of memory.
+  std::vector<int64_t> ring_offsets_;
+  std::vector<RingRecord> ring_;
+  std::vector<int32_t> ring_same_;
   std::vector<int32_t> vertex_curve_pos_;  // index of the vertex in its curve's list, or -1
   std::vector<int32_t> vertex_curve_;
 };
