@@ -22,23 +22,17 @@ constexpr double kRadToDeg = 180.0 / std::numbers::pi;
 constexpr std::array<double, 4> kQEdges = {0.2, 0.4, 0.6, 0.8};
 
 // cos(k degrees), k = 0..180: an angle is in histogram bin k when cos(k) >= its cosine >
-// cos(k + 1).
+// cos(k + 1). With a first guess of the bin per cell of cosines (from the cell's upper end).
+constexpr int kGuessCells = 4096;
 struct CosineEdges {
   std::array<double, 181> c;
-  CosineEdges() {
-    for (int k = 0; k <= 180; ++k) c[k] = std::cos(k * std::numbers::pi / 180.0);
-    c[90] = 0.0;  // cos(pi/2) rounds to 6e-17
-    c[180] = -1.0;
-  }
+  std::array<uint8_t, kGuessCells> guess;
+  CosineEdges();
 };
-const CosineEdges& Edges() {
-  static const CosineEdges e;
-  return e;
-}
 
 // The 1-degree bin of an angle given by its cosine: the largest k in 0..179 with
-// cos(k deg) >= cosine (a branch-free binary search).
-inline int DegreeBin(const std::array<double, 181>& edges, double cosine) {
+// cos(k deg) >= cosine (a binary search).
+inline int DegreeBinSearch(const std::array<double, 181>& edges, double cosine) {
   int k = 0;
   for (int step = 128; step > 0; step >>= 1) {
     const int m = k + step;
@@ -47,11 +41,57 @@ inline int DegreeBin(const std::array<double, 181>& edges, double cosine) {
   return std::min(k, 179);
 }
 
+CosineEdges::CosineEdges() {
+  for (int k = 0; k <= 180; ++k) c[k] = std::cos(k * std::numbers::pi / 180.0);
+  c[90] = 0.0;  // cos(pi/2) rounds to 6e-17
+  c[180] = -1.0;
+  for (int i = 0; i < kGuessCells; ++i)
+    guess[i] = uint8_t(DegreeBinSearch(c, -1.0 + 2.0 * (i + 1) / kGuessCells));
+}
+
+const CosineEdges& Edges() {
+  static const CosineEdges e;
+  return e;
+}
+
+// DegreeBinSearch's answer from the cell's guess, stepped to the largest k with cos(k) >= cosine
+// (the edges decrease strictly, so the steps end there whatever the guess; one or two steps).
+inline int DegreeBin(const CosineEdges& e, double cosine) {
+  if (!(cosine >= -1.0 && cosine <= 1.0)) return DegreeBinSearch(e.c, cosine);
+  int k = e.guess[std::min(kGuessCells - 1, int((cosine + 1.0) * (kGuessCells / 2)))];
+  while (k < 180 && e.c[k + 1] >= cosine) ++k;
+  while (k > 0 && e.c[k] < cosine) --k;
+  return std::min(k, 179);
+}
+
+// Cosines of the dihedral thresholds (kDihedralThresholdsDeg, then 160 and 170 degrees), and the
+// margin within which a cosine does not decide an angle's side of a threshold or of another
+// angle: cosines of unit normals are within 1e-15 of the exact ones, and |d cos| <= |d angle|,
+// so a cosine 1e-9 beyond another's is an angle beyond the other's, atan2's rounding included.
+constexpr double kCosMargin = 1e-9;
+struct ThresholdCosines {
+  std::array<double, 4> below;
+  double above160, above170;
+  ThresholdCosines() {
+    for (int k = 0; k < 4; ++k) below[k] = std::cos(kDihedralThresholdsDeg[k] * std::numbers::pi / 180.0);
+    above160 = std::cos(160 * std::numbers::pi / 180.0);
+    above170 = std::cos(170 * std::numbers::pi / 180.0);
+  }
+};
+const ThresholdCosines& Thresholds() {
+  static const ThresholdCosines t;
+  return t;
+}
+
 struct Partial {
   double q_min = std::numeric_limits<double>::infinity();
   double q_max = -std::numeric_limits<double>::infinity();
   double q_sum = 0, edge_sum = 0, volume = 0;
   double d_min = std::numeric_limits<double>::infinity(), d_max = 0;
+  // The cosines at the tets of d_min and d_max: a tet whose cosine is beyond them by kCosMargin
+  // cannot change them, and its angle is not computed.
+  double c_at_min = -std::numeric_limits<double>::infinity();
+  double c_at_max = std::numeric_limits<double>::infinity();
   std::array<int64_t, 5> bins{};
   std::array<int64_t, 4> below{};
   int64_t above160 = 0, above170 = 0, inverted = 0;
@@ -92,7 +132,8 @@ absl::StatusOr<QualityStats> ComputeStats(const SegmentedMesh& mesh, const TetNe
   const int64_t nblocks = (nt + kBlock - 1) / kBlock;
   std::vector<Partial> parts(nblocks);
   const auto& P = mesh.points;
-  const auto& edges = Edges().c;
+  const CosineEdges& edges = Edges();
+  const ThresholdCosines& thresholds = Thresholds();
   // Groups of blocks between cancellation polls; the partial sums stay per block.
   constexpr int64_t kGroup = 64;
   for (int64_t g0 = 0; g0 < nblocks; g0 += kGroup) {
@@ -130,15 +171,35 @@ absl::StatusOr<QualityStats> ComputeStats(const SegmentedMesh& mesh, const TetNe
         ++p.bins[bin];
         if (V <= 0) ++p.inverted;
         for (const auto& e : kTetEdges) p.edge_sum += (P[v[e[1]]] - P[v[e[0]]]).norm();
-        const DihedralSummary dh = SummarizeDihedrals(a, bb, c, d);
+        const DihedralCosines dh = ComputeDihedralCosines(a, bb, c, d);
         for (double x : dh.cosine) ++p.hist[DegreeBin(edges, x)];
-        const double lo = dh.min * kRadToDeg, hi = dh.max * kRadToDeg;
-        p.d_min = std::min(p.d_min, lo);
-        p.d_max = std::max(p.d_max, hi);
+        // The extreme angles in degrees (SummarizeDihedrals' min and max), computed only where a
+        // cosine does not decide (kCosMargin); a NaN cosine decides nothing.
+        double lo = 0, hi = 0;
+        bool have_lo = false, have_hi = false;
+        auto lo_deg = [&] {
+          if (!have_lo) lo = dh.Angle(dh.lo) * kRadToDeg, have_lo = true;
+          return lo;
+        };
+        auto hi_deg = [&] {
+          if (!have_hi) hi = dh.hi == dh.lo ? lo_deg() : dh.Angle(dh.hi) * kRadToDeg, have_hi = true;
+          return hi;
+        };
+        const double c_lo = dh.cosine[dh.lo], c_hi = dh.cosine[dh.hi];
+        if (!(c_lo < p.c_at_min - kCosMargin) && lo_deg() < p.d_min) p.d_min = lo, p.c_at_min = c_lo;
+        if (!(c_hi > p.c_at_max + kCosMargin) && p.d_max < hi_deg()) p.d_max = hi, p.c_at_max = c_hi;
+        // Whether the angle is below (above) a threshold of cosine t: by the cosine when beyond
+        // the margin, else by the angle.
+        auto below = [&](double t, double deg) {
+          return c_lo > t + kCosMargin || (!(c_lo < t - kCosMargin) && lo_deg() < deg);
+        };
+        auto above = [&](double t, double deg) {
+          return c_hi < t - kCosMargin || (!(c_hi > t + kCosMargin) && hi_deg() > deg);
+        };
         for (int k = 0; k < 4; ++k)
-          if (lo < kDihedralThresholdsDeg[k]) ++p.below[k];
-        if (hi > 160) ++p.above160;
-        if (hi > 170) ++p.above170;
+          if (below(thresholds.below[k], kDihedralThresholdsDeg[k])) ++p.below[k];
+        if (above(thresholds.above160, 160)) ++p.above160;
+        if (above(thresholds.above170, 170)) ++p.above170;
         const int32_t la = mesh.labels[t];
         if (la != last_label || last == nullptr) {
           last_label = la;

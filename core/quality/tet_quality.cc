@@ -35,33 +35,38 @@ namespace {
 constexpr int kEdgeFaces[6][2] = {{2, 3}, {1, 3}, {1, 2}, {0, 3}, {0, 2}, {0, 1}};
 }  // namespace
 
-DihedralSummary SummarizeDihedrals(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
+DihedralCosines ComputeDihedralCosines(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
   const Vec3* p[4] = {&a, &b, &c, &d};
-  Vec3 n[4];  // unit normals as in DihedralAngles
-  bool zero[4];
+  DihedralCosines s;  // unit normals as in DihedralAngles
   for (int i = 0; i < 4; ++i) {
     const auto& f = kTetFaces[i];
     const Vec3 v = (*p[f[1]] - *p[f[0]]).cross(*p[f[2]] - *p[f[0]]);
     const double len = v.norm();
-    n[i] = len > 0 ? Vec3(v / len) : Vec3::Zero();
-    zero[i] = n[i].isZero();
+    s.n[i] = len > 0 ? Vec3(v / len) : Vec3::Zero();
+    s.zero[i] = s.n[i].isZero();
   }
-  DihedralSummary s;
-  int lo = 0, hi = 0;
   for (int e = 0; e < 6; ++e) {
     const int k = kEdgeFaces[e][0], l = kEdgeFaces[e][1];
     // cos(interior) = cos(pi - angle(n_k, n_l)) = -n_k . n_l
-    s.cosine[e] = zero[k] || zero[l] ? 1.0 : -n[k].dot(n[l]);
-    if (s.cosine[e] > s.cosine[lo]) lo = e;
-    if (s.cosine[e] < s.cosine[hi]) hi = e;
+    s.cosine[e] = s.zero[k] || s.zero[l] ? 1.0 : -s.n[k].dot(s.n[l]);
+    if (s.cosine[e] > s.cosine[s.lo]) s.lo = e;
+    if (s.cosine[e] < s.cosine[s.hi]) s.hi = e;
   }
-  auto angle = [&](int e) {
-    const int k = kEdgeFaces[e][0], l = kEdgeFaces[e][1];
-    if (zero[k] || zero[l]) return 0.0;
-    return std::atan2(n[k].cross(n[l]).norm(), -n[k].dot(n[l]));
-  };
-  s.min = angle(lo);
-  s.max = hi == lo ? s.min : angle(hi);
+  return s;
+}
+
+double DihedralCosines::Angle(int e) const {
+  const int k = kEdgeFaces[e][0], l = kEdgeFaces[e][1];
+  if (zero[k] || zero[l]) return 0.0;
+  return std::atan2(n[k].cross(n[l]).norm(), -n[k].dot(n[l]));
+}
+
+DihedralSummary SummarizeDihedrals(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d) {
+  const DihedralCosines dc = ComputeDihedralCosines(a, b, c, d);
+  DihedralSummary s;
+  s.cosine = dc.cosine;
+  s.min = dc.Angle(dc.lo);
+  s.max = dc.hi == dc.lo ? s.min : dc.Angle(dc.hi);
   return s;
 }
 

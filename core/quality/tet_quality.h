@@ -53,6 +53,18 @@ struct DihedralSummary {
 };
 DihedralSummary SummarizeDihedrals(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d);
 
+// SummarizeDihedrals in two parts, for a caller that needs the extreme angles of few tets: the
+// cosines and the edges of largest (lo) and smallest (hi) cosine, first of equals; then Angle(e),
+// the same atan2 as SummarizeDihedrals' min (e = lo) and max (e = hi).
+struct DihedralCosines {
+  std::array<double, 6> cosine;
+  int lo = 0, hi = 0;
+  Vec3 n[4];  // unit face normals; zero for a face of zero area
+  bool zero[4];
+  double Angle(int e) const;
+};
+DihedralCosines ComputeDihedralCosines(const Vec3& a, const Vec3& b, const Vec3& c, const Vec3& d);
+
 // Convenience overloads on a mesh tet.
 inline double TetQ(const SegmentedMesh& m, size_t t) {
   const Tet& v = m.tets[t];

@@ -1,6 +1,7 @@
 // Exact metric values on hand-made tets, and the statistics record on hand-made meshes.
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <random>
@@ -314,6 +315,51 @@ TEST(Stats, HistogramAndExtremesMatchTheSixAnglesOfEveryTet) {
   int64_t tets = 0;
   for (const auto& [l, ls] : s.per_label) tets += ls.tets;
   EXPECT_EQ(tets, s.tets);
+}
+
+// The record's dihedral figures are SummarizeDihedrals' of every tet exactly (ComputeStats computes
+// the extreme angles only where a cosine does not decide, and bins from a guess): strongly
+// perturbed grids (slivers, caps, inverted tets) and Kuhn cubes (angles of exactly 45, 60, 90).
+TEST(Stats, DihedralFiguresAreExactlyThoseOfEachTet) {
+  std::array<double, 181> edge;
+  for (int k = 0; k <= 180; ++k) edge[k] = std::cos(k * std::numbers::pi / 180.0);
+  edge[90] = 0.0;
+  edge[180] = -1.0;
+  for (double amplitude : {0.0, 0.3, 0.6}) {
+    SegmentedMesh m = ShuffledGrid(5, 3);
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<double> u(-amplitude, amplitude);
+    for (Vec3& p : m.points) p += Vec3(u(rng), u(rng), u(rng));
+    const QualityStats s = ComputeStats(m);
+    std::vector<int64_t> hist(180, 0);
+    double lo = std::numeric_limits<double>::infinity(), hi = 0;
+    std::array<int64_t, 4> below{};
+    int64_t above160 = 0, above170 = 0;
+    for (const Tet& v : m.tets) {
+      const DihedralSummary d = SummarizeDihedrals(m.points[v[0]], m.points[v[1]], m.points[v[2]], m.points[v[3]]);
+      for (double c : d.cosine) {
+        int k = 0;
+        while (k < 180 && edge[k + 1] >= c) ++k;
+        ++hist[std::min(k, 179)];
+      }
+      const double tlo = d.min * (180.0 / std::numbers::pi), thi = d.max * (180.0 / std::numbers::pi);
+      lo = std::min(lo, tlo);
+      hi = std::max(hi, thi);
+      for (int k = 0; k < 4; ++k) below[k] += tlo < kDihedralThresholdsDeg[k];
+      above160 += thi > 160;
+      above170 += thi > 170;
+    }
+    EXPECT_EQ(s.dihedral_histogram, hist) << amplitude;
+    EXPECT_EQ(s.dihedral_min, lo) << amplitude;
+    EXPECT_EQ(s.dihedral_max, hi) << amplitude;
+    EXPECT_EQ(s.min_dihedral_below, below) << amplitude;
+    EXPECT_EQ(s.max_dihedral_above_160, above160) << amplitude;
+    EXPECT_EQ(s.max_dihedral_above_170, above170) << amplitude;
+    if (amplitude == 0.6) {
+      EXPECT_GT(below[0], 10);  // the thresholds are exercised
+      EXPECT_GT(above170, 10);
+    }
+  }
 }
 
 TEST(Stats, CubeGridRecord) {
