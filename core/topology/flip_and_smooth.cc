@@ -85,7 +85,7 @@ bool PlaceAndKeepBest(const MutableMesh& m, const Candidate& c, const Pair& pr, 
 }  // namespace
 
 bool BestFlipAndSmooth(const FlipContext& ctx, const std::vector<Candidate>& all, double floor,
-                       SmoothedCandidate* out) {
+                       SmoothedCandidate* out, std::vector<int32_t>* stars_read) {
   const MutableMesh& m = *ctx.mesh;
   if (ctx.iface == nullptr || ctx.iface->vertex_class.empty()) return false;
   thread_local std::vector<Pair> pairs;
@@ -102,6 +102,7 @@ bool BestFlipAndSmooth(const FlipContext& ctx, const std::vector<Candidate>& all
   for (const Pair& pr : pairs) {
     const double need = std::max(floor, out->min_q);
     if (!(pr.bound > need)) break;
+    if (stars_read) stars_read->push_back(pr.vertex);
     found |= PlaceAndKeepBest(m, all[pr.candidate], pr, need, /*max_iter=*/60, /*want=*/need,
                               /*count_trial=*/true, out);
   }

@@ -33,8 +33,10 @@ bool EvalFlipAndSmooth(const FlipContext& ctx, const Candidate& c, double floor,
 // The best composite over the candidates `all` (legal operations on one bad tet), branch and
 // bound: the (operation, vertex) pairs are placed in decreasing order of their bound until the
 // bound cannot beat the best found. Same result as EvalFlipAndSmooth over each, faster.
+// `stars_read`, if given, receives every vertex whose star (after its operation) was walked:
+// with the tets around the bad tet's vertices, what the result depends on.
 bool BestFlipAndSmooth(const FlipContext& ctx, const std::vector<Candidate>& all, double floor,
-                       SmoothedCandidate* out);
+                       SmoothedCandidate* out, std::vector<int32_t>* stars_read = nullptr);
 
 // The star of `v` once `c` is applied: its tets outside c's cavity (slots) and c's new tets
 // containing v (as vertex lists, in *tets; slots of those -1). False when v is not in the

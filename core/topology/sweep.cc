@@ -115,6 +115,14 @@ struct Evaluation {
   bool done = false;
   Candidate best;
   std::vector<FlipContext::BudgetQuery> budget;
+  // In the composite passes, for a tet below the composite threshold that `best` does not
+  // lift: every candidate (`all`), the composite BestFlipAndSmooth found among them (`found`,
+  // `smoothed`), and the vertices whose stars it walked (`stars`).
+  bool composite = false;
+  bool found = false;
+  SmoothedCandidate smoothed;
+  std::vector<Candidate> all;
+  std::vector<int32_t> stars;
 };
 
 // Whether `e`, made when the operation count was `at`, is what BestOperation(t) would give now.
@@ -136,6 +144,17 @@ bool StillValid(const MutableMesh& m, int32_t t, const Evaluation& e, int64_t at
   }
   for (const auto& q : e.budget)
     if (budget.Allows(q.label, q.delta) != q.allowed) return false;
+  return true;
+}
+
+// Whether e's composite, valid as a plain evaluation (StillValid), is still what
+// BestFlipAndSmooth would give. Besides what StillValid covers (the candidates; the positions
+// of their vertices, each of which is in an old tet around t, so that its move stamps t's
+// vertices), it read the stars of `stars`: an operation removing a tet of v's star stamps v,
+// and a move of v or of a vertex sharing a tet with v stamps v.
+bool CompositeStillValid(const Evaluation& e, int64_t at, const std::vector<int64_t>& vertex_stamp) {
+  for (int32_t v : e.stars)
+    if (vertex_stamp[v] > at) return false;
   return true;
 }
 
@@ -196,13 +215,15 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<int64_t> tried_at(m.num_slots(), -1);
   std::array<int32_t, kMaxNew> slots;
   std::vector<int32_t> order;
+  std::vector<std::vector<int32_t>> part_order;
   std::vector<Candidate> all;
   std::vector<int32_t> star;
   SmoothedCandidate smoothed;
   const int threads = options.threads > 0 ? options.threads : omp_get_max_threads();
   GainfulThreads who(threads);  // who evaluates a block (core/parallel/gainful_threads.h)
   std::vector<Evaluation> evals;
-  int64_t reused = 0, redone = 0;
+  int64_t reused = 0, redone = 0, composites_reused = 0, composites_redone = 0;
+  int64_t parallel_trials = 0;  // vertex placements of the composites evaluated in parallel
   // Composites (costly) only once the single operations have done what they can: after the
   // plain passes end (nothing done, or the pass limit), up to `passes` more passes with them.
   const bool with_composites = options.flip_and_smooth_threshold > 0;
@@ -214,9 +235,24 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
     int64_t done = 0;
     // This pass's bad tets, worst first (ties by slot): the worst tet gets the first choice
     // of the operations around it.
-    order.clear();
-    for (int32_t t = 0; t < m.num_slots(); ++t)
-      if (m.alive(t) && m.quality(t) < options.quality_threshold) order.push_back(t);
+    // (Each thread lists a contiguous range of slots; the lists are joined in slot order.)
+    {
+      const int32_t ns = m.num_slots();
+      const int parts = ns > 65536 ? who.threads() : 1;
+      part_order.resize(parts);
+      FirstException ex;  // the lists allocate
+#pragma omp parallel for schedule(static, 1) num_threads(parts)
+      for (int k = 0; k < parts; ++k) ex.Run([&] {
+        std::vector<int32_t>& l = part_order[k];
+        l.clear();
+        const int32_t end = int32_t(int64_t(ns) * (k + 1) / parts);
+        for (int32_t t = int32_t(int64_t(ns) * k / parts); t < end; ++t)
+          if (m.alive(t) && m.quality(t) < options.quality_threshold) l.push_back(t);
+      });
+      ex.RethrowIfAny();
+      order.clear();
+      for (int k = 0; k < parts; ++k) order.insert(order.end(), part_order[k].begin(), part_order[k].end());
+    }
     if (options.worst_first)
       std::sort(order.begin(), order.end(), [&](int32_t x, int32_t y) {
         return m.quality(x) < m.quality(y) || (m.quality(x) == m.quality(y) && x < y);
@@ -249,18 +285,33 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
           for (size_t i = b0; i < b1; ++i) ex.Run([&] {
             Evaluation& e = evals[i - b0];
             e.done = false;
-            if (skip(order[i]) != 0) return;
+            e.composite = false;
+            const int32_t t = order[i];
+            if (!options.reuse_evaluations || skip(t) != 0) return;
             e.budget.clear();
             FlipContext c = ctx;
             c.budget_log = &e.budget;
-            BestOperation(c, order[i], &e.best, nullptr, /*lifts_only=*/true);
+            BestOperation(c, t, &e.best, nullptr, /*lifts_only=*/true);
             e.done = true;
+            // The composite the commit would look for (below), here in parallel.
+            if (composite_phase && m.quality(t) < options.flip_and_smooth_threshold &&
+                !(e.best.op != Op::kNone && e.best.min_q > m.quality(t))) {
+              Candidate unused;
+              BestOperation(c, t, &unused, &e.all);
+              e.smoothed.min_q = kRefused;
+              e.smoothed.trials = 0;
+              e.stars.clear();
+              e.found = BestFlipAndSmooth(c, e.all, m.quality(t) + kCompositeMargin, &e.smoothed, &e.stars);
+              e.composite = true;
+            }
           });
           cpu += ThreadCpuSeconds() - cpu0;
         }
         ex.RethrowIfAny();
         // Only who evaluates changes, not what.
         who.BlockEnded(cpu);
+        for (size_t i = b0; i < b1; ++i)
+          if (evals[i - b0].done && evals[i - b0].composite) parallel_trials += evals[i - b0].smoothed.trials;
       }
       for (size_t i = b0; i < b1; ++i) {
         const int32_t t = order[i];
@@ -276,8 +327,9 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
               absl::StrFormat("topology: cancelled in pass %d at tet slot %d", pass, t));
         }
         const bool composite = composite_phase && m.quality(t) < options.flip_and_smooth_threshold;
-        const Evaluation& e = evals[i - b0];
-        if (e.done && StillValid(m, t, e, block_ops, vertex_stamp, budget)) {
+        Evaluation& e = evals[i - b0];
+        const bool valid = e.done && StillValid(m, t, e, block_ops, vertex_stamp, budget);
+        if (valid) {
           best = e.best;
           ++reused;
         } else {
@@ -285,15 +337,27 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
           ++redone;
         }
         const bool lifts = best.op != Op::kNone && best.min_q > m.quality(t);
-        // The composites need every candidate (the same evaluation, with the list kept).
-        if (composite && !lifts) BestOperation(ctx, t, &best, &all);
         if (!lifts) {
           // No single operation lifts t: an operation followed by moving one of its interior
           // vertices may (flip_and_smooth.h); it must beat t by a margin, so that it never
           // trades the tet for an equally bad one.
-          smoothed.min_q = kRefused;  // (trials accumulate)
           bool found = false;
-          if (composite) found = BestFlipAndSmooth(ctx, all, m.quality(t) + kCompositeMargin, &smoothed);
+          if (composite && valid && e.composite && CompositeStillValid(e, block_ops, vertex_stamp)) {
+            found = e.found;
+            if (found) {
+              smoothed.op = e.smoothed.op;
+              smoothed.vertex = e.smoothed.vertex;
+              smoothed.pos = e.smoothed.pos;
+              smoothed.min_q = e.smoothed.min_q;
+            }
+            ++composites_reused;
+          } else if (composite) {
+            // The composites need every candidate (the same evaluation, with the list kept).
+            BestOperation(ctx, t, &best, &all);
+            smoothed.min_q = kRefused;  // (trials accumulate)
+            found = BestFlipAndSmooth(ctx, all, m.quality(t) + kCompositeMargin, &smoothed);
+            ++composites_redone;
+          }
           if (!found) {
             tried_at[t] = ops;
             continue;
@@ -335,13 +399,15 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   }
   counters["attempts"] += attempts;
   counters["skipped"] += skipped;
-  counters["smooth_trials"] += smoothed.trials;
+  counters["smooth_trials"] += smoothed.trials + parallel_trials;
   if (touched) {
     touched->assign(vertex_stamp.size(), 0);
     for (size_t v = 0; v < vertex_stamp.size(); ++v) (*touched)[v] = vertex_stamp[v] > 0;
   }
   counters["evaluations_reused"] += reused;
   counters["evaluations_redone"] += redone;
+  counters["composites_reused"] += composites_reused;
+  counters["composites_redone"] += composites_redone;
   return absl::OkStatus();
 }
 

@@ -88,6 +88,7 @@ absl::StatusOr<TopologyReport> ImproveTopology(SegmentedMesh& mesh,
   so.worst_first = options.worst_first;
   so.flip_and_smooth_threshold = options.flip_and_smooth_threshold;
   so.threads = options.threads;
+  so.reuse_evaluations = options.reuse_evaluations;
   absl::Status s = topology::RunSweeps(m, ctx, budget, so, cancelled, report.counters,
                                        &report.touched_vertices);
   report.counters["ms_sweeps"] = ms(t0);

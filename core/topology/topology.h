@@ -57,6 +57,8 @@ struct TopologyOptions {
   double max_volume_change = 1e-3; // per label, relative to its input volume: budget for the net
                                    // volume moved by interface / boundary flips (thin wedges)
   int threads = 0;                 // 0 = all; the result does not depend on it (sequential)
+  // SweepOptions::reuse_evaluations (false: the reference the parallel evaluation must match).
+  bool reuse_evaluations = true;
 };
 
 struct TopologyReport {

@@ -4,7 +4,10 @@
 // single operations alone.
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "gtest/gtest.h"
 #include "core/interfaces/interface_structure.h"
@@ -153,6 +156,50 @@ TEST(FlipAndSmooth, SweepMovesOnlyInteriorVerticesAndBeatsTheSingleOperations) {
   for (size_t v = 0; v < m.points.size(); ++v)
     if (iface.vertex_class[v] != VertexClass::kInterior)
       ASSERT_EQ(m.points[v], input.points[v]) << "vertex " << v << " is not interior";
+}
+
+// Composites are looked for in the parallel evaluation and used at commit only when nothing they
+// read has changed (the stars of the vertices they tried to move, too): with 1, 2 and 3 threads
+// the same operations are applied and the same vertices moved as when every bad tet is
+// evaluated at its turn (reuse_evaluations off), and composites found in parallel are used
+// (else the test would not exercise the check).
+TEST(FlipAndSmooth, ParallelCompositesGiveTheSequentialResult) {
+  const SegmentedMesh input = ShakenInterior(0.35, 3);
+  const InterfaceStructure iface = Iface(input);
+  SegmentedMesh reference = input;
+  {
+    TopologyOptions o;
+    o.passes = 8;
+    o.flip_and_smooth_threshold = 0.3;
+    o.reuse_evaluations = false;
+    auto r = ImproveTopology(reference, iface, o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->counters.at("composites_reused"), 0);
+    EXPECT_EQ(r->counters.at("evaluations_reused"), 0);
+  }
+  std::vector<SegmentedMesh> out;
+  std::vector<std::map<std::string, int64_t>> counters;
+  for (int threads : {1, 2, 3}) {
+    SegmentedMesh m = input;
+    TopologyOptions o;
+    o.passes = 8;
+    o.flip_and_smooth_threshold = 0.3;
+    o.threads = threads;
+    auto r = ImproveTopology(m, iface, o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_GT(Composites(*r), 0);
+    out.push_back(m);
+    for (const char* k : {"ms_build", "ms_sweeps", "ms_compact"}) r->counters.erase(k);  // times
+    counters.push_back(r->counters);
+  }
+  for (size_t k = 0; k < out.size(); ++k) {
+    EXPECT_EQ(out[k].tets, reference.tets) << k + 1 << " threads";
+    EXPECT_EQ(out[k].labels, reference.labels) << k + 1 << " threads";
+    EXPECT_EQ(out[k].points, reference.points) << k + 1 << " threads";
+    EXPECT_EQ(counters[k], counters[0]) << k + 1 << " threads";
+  }
+  EXPECT_GT(counters[0].at("composites_reused"), 0);
+  EXPECT_NE(reference.points, input.points) << "no composite was applied: the test shows nothing";
 }
 
 TEST(FlipAndSmooth, ThresholdOutOfRangeRefused) {

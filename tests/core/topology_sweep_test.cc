@@ -134,11 +134,20 @@ TEST(TopologySweep, DeterministicWhateverTheThreadCount) {
 }
 
 // The bad tets are evaluated in parallel blocks and an evaluation is reused only when nothing it
-// read has changed: with 1, 2 and 3 threads the same operations are applied, and both reused and
-// redone evaluations occur (else the test would not exercise the check).
+// read has changed: with 1, 2 and 3 threads the same operations are applied as when every bad
+// tet is evaluated at its turn (reuse_evaluations off), and both reused and redone evaluations
+// occur (else the test would not exercise the check).
 TEST(TopologySweep, ParallelEvaluationReusedOnlyWhereValid) {
   const SegmentedMesh input = PerturbedGrid(0.35, 9);
   const InterfaceStructure iface = Iface(input);
+  SegmentedMesh reference = input;
+  {
+    TopologyOptions o;
+    o.reuse_evaluations = false;
+    auto r = ImproveTopology(reference, iface, o);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_EQ(r->counters.at("evaluations_reused"), 0);
+  }
   std::vector<SegmentedMesh> out;
   std::vector<std::map<std::string, int64_t>> counters;
   for (int threads : {1, 2, 3}) {
@@ -151,9 +160,9 @@ TEST(TopologySweep, ParallelEvaluationReusedOnlyWhereValid) {
     for (const char* k : {"ms_build", "ms_sweeps", "ms_compact"}) r->counters.erase(k);  // times
     counters.push_back(r->counters);
   }
-  for (size_t k = 1; k < out.size(); ++k) {
-    EXPECT_EQ(out[k].tets, out[0].tets) << k + 1 << " threads";
-    EXPECT_EQ(out[k].points, out[0].points) << k + 1 << " threads";
+  for (size_t k = 0; k < out.size(); ++k) {
+    EXPECT_EQ(out[k].tets, reference.tets) << k + 1 << " threads";
+    EXPECT_EQ(out[k].points, reference.points) << k + 1 << " threads";
     EXPECT_EQ(counters[k], counters[0]) << k + 1 << " threads";
   }
   EXPECT_GT(counters[0].at("evaluations_reused"), 0);
