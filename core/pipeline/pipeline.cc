@@ -505,6 +505,10 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       }
       return -1;
     };
+    // Wedge division's new surface vertices may go onto the input patch, off the split edge.
+    const OriginalInterface& orig = ctx.original;
+    ro.patches.closest = [&orig](int32_t patch, const Vec3& p, int32_t* hint) { return orig.ClosestOnPatch(patch, p, hint); };
+    ro.patches.near = [&orig, near2](int32_t patch, const Vec3& p, int32_t* hint) { return orig.PatchWithin(patch, p, near2, hint); };
     InterfaceStructure work = ctx.iface;
     auto rr = RefineMesh(mesh, work, records, near_input, ro, ctx.cancelled, &neighbors);
     if (!rr.ok() && !ctx.cancelled()) return rr.status();

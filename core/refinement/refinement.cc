@@ -322,6 +322,8 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
       iface.vertex_class.push_back(c.cls);
       records.PushCopyOf(c.parent, c.cls);
       if (c.parent < 0 && c.curve >= 0) records.curve.back() = c.curve, records.hint.back() = c.curve_hint;
+      // (An insertion off its split edge, on the input patch, moves the interface.)
+      for (auto [l, dv] : c.volume_delta) budget.Apply(l, dv);
       if (c.cls == VertexClass::kCurve) {
         iface.curve_edges.erase(EdgeKey(c.split_a, c.split_b));
         iface.curve_edges.insert(EdgeKey(c.split_a, c.vertex));
@@ -495,6 +497,13 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
       ctx.bound = m.quality(t) + kMargin;
       return refinement::EvalWedgeDivision(ctx, m, t, kMargin, c);
     };
+    refinement::InputPatches patches = options.patches;
+    // (Read while the batch is evaluated; the records grow only when operations are applied.)
+    patches.of_vertex = [&records](int32_t v, int32_t* hint) {
+      *hint = records.hint[v];
+      return records.cls[v] == VertexClass::kSurface ? records.patch[v] : -1;
+    };
+    for (Evaluator& ev : evaluators) ev.vctx.patches = patches;
     bool full = false;
     for (size_t b0 = 0; b0 < order.size() && status.ok() && !full; b0 += kBatch) {
       const size_t b1 = std::min(order.size(), b0 + kBatch);
@@ -520,6 +529,9 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
           c = &found[i - b0];
           for (int32_t x : c->old_tets)
             if (!m.alive(x) || slot_stamp[x] > ops0) c = nullptr;
+          if (c != nullptr)
+            for (auto [l, dv] : c->volume_delta)
+              if (!budget.Allows(l, dv)) c = nullptr;
         } else if (slot_stamp[t] <= ops0 && unchanged_since(t, ops0)) {
           continue;  // found nothing, and nothing of it changed since
         }

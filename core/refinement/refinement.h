@@ -58,6 +58,9 @@ struct RefineOptions {
   // The input curve between two corners, for splits of the curve edges joining them (null:
   // those are refused).
   refinement::CurveBetweenCorners curve_between;
+  // The input patches, for wedge division's placement of a new surface vertex on the input patch
+  // off its split edge (null: on the edge). RefineMesh answers of_vertex from the records.
+  refinement::InputPatches patches;
   TopologyOptions flips;             // the flips' legality settings and the volume budget
   // Threads that evaluate bad tets side by side (0: OpenMP's default). The result does not
   // depend on it (RefineMesh).

@@ -6,8 +6,9 @@
 //
 // What keeps them legal (aggressive-mode rules): every new tet is certainly positive; every
 // tet keeps the label of the region it fills; interfaces are split only at points of their own
-// triangles and edges, and contracted only within one patch or along one curve, so the patches,
-// curves and corners stay as they were; corners never move or go.
+// triangles and edges (wedge division: or of the input patch), and contracted only within one
+// patch or along one curve, so the patches, curves and corners stay as they were; corners never
+// move or go.
 #pragma once
 
 #include <cstdint>
@@ -69,11 +70,23 @@ using NearInput = std::function<bool(int32_t removed_vertex, const Vec3& point)>
 // segment's midpoint; -1 when there is none.
 using CurveBetweenCorners = std::function<int32_t(const Vec3& a, const Vec3& b, int32_t* hint)>;
 
+// The input patches (OriginalInterface's numbering), for placing a new surface vertex on the
+// input surface rather than on its split edge (wedge division). Null members: not done.
+struct InputPatches {
+  // The input patch of surface vertex v's record, and in *hint a triangle of it near v.
+  std::function<int32_t(int32_t v, int32_t* hint)> of_vertex;
+  // The closest point to p on input patch `patch`, walking from triangle *hint (updated).
+  std::function<Vec3(int32_t patch, const Vec3& p, int32_t* hint)> closest;
+  // Whether p lies within the interface bound of input patch `patch` (walk from *hint).
+  std::function<bool(int32_t patch, const Vec3& p, int32_t* hint)> near;
+};
+
 struct VertexOpContext {
   const FlipContext* flips = nullptr;       // mesh, measure, curve edges, volume budget
   const std::vector<VertexClass>* classes = nullptr;  // per vertex, new ones included
   NearInput near_input;                     // contractions on interfaces; null: refused there
   CurveBetweenCorners curve_between;        // splits of corner-to-corner curve edges; null: refused
+  InputPatches patches;                     // wedge division's surface splits off the edge
   bool allow_insertion = true;
   bool allow_contraction = true;
   bool interface_operations = true;         // on interfaces and the exterior boundary too
@@ -122,8 +135,10 @@ bool EvalCavityInsertion(const VertexOpContext& ctx, MutableMesh& m, int32_t t, 
 // (an input wedge, which bounds t's measure whatever is done), only the opposite edge's split
 // keeps that wedge: it is judged by the targets measure with that angle as the smallest-angle
 // target, and wanted when it raises that by `margin` and no new tet's targets measure falls below
-// t's. Otherwise the candidate must beat ctx.bound. For the tets the sweep leaves (costly: about
-// 50 max-min placements).
+// t's; a new surface vertex of that split may leave the edge for the input patch
+// (ctx.patches), where the budget allows the volume change and the new interface stays within
+// the bound. Otherwise the candidate must beat ctx.bound. For the tets the sweep leaves (costly:
+// about 50 max-min placements).
 bool EvalWedgeDivision(const VertexOpContext& ctx, MutableMesh& m, int32_t t, double margin,
                        VertexCandidate* c);
 

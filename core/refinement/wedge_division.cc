@@ -226,6 +226,99 @@ bool BestCavity(const VertexOpContext& ctx, MutableMesh& m, int32_t t, VertexCan
   return true;
 }
 
+// The per-label volume change of replacing c's old tets by its new ones (the trial vertex where
+// it is) into *delta; false when the budget does not allow it.
+bool VolumeChange(const VertexOpContext& ctx, const MutableMesh& m, const VertexCandidate& c,
+                  std::vector<std::pair<int32_t, double>>* delta) {
+  delta->clear();
+  auto add = [&](int32_t label, double dv) {
+    for (auto& [l, x] : *delta)
+      if (l == label) {
+        x += dv;
+        return;
+      }
+    delta->push_back({label, dv});
+  };
+  const std::vector<Vec3>& p = m.points();
+  auto volume = [&](const Tet& t) { return SignedVolume(p[t[0]], p[t[1]], p[t[2]], p[t[3]]); };
+  for (int32_t t : c.old_tets) add(m.label(t), -volume(m.tet(t)));
+  for (size_t k = 0; k < c.new_tets.size(); ++k) add(c.new_labels[k], volume(c.new_tets[k]));
+  if (ctx.flips->budget == nullptr) return true;
+  for (auto [l, dv] : *delta)
+    if (!ctx.flips->budget->Allows(l, dv)) return false;
+  return true;
+}
+
+// A new surface vertex of the split of ring's edge placed on the input patch rather than on the
+// edge: where the patch is curved or creased between the edge's ends (a material sheet one tet
+// thick bends over it), a point off the edge opens the wedge the edge's faces make. A compass
+// search as in PlaceByObjective, every trial point projected onto the patch, from `start` (on
+// the edge). A point is wanted only where the budget allows the volume change and the new
+// interface edges' midpoints and triangles' centroids stay within the interface bound of the
+// patch. Returns the objective at *pos (kRefused: none), its volume change in *delta.
+double PlaceOnPatch(const VertexOpContext& ctx, MutableMesh& m, const topology::EdgeRing& ring,
+                    const VertexCandidate& c, int32_t patch, int32_t hint, double sin_floor,
+                    double keep, const Vec3& start, Vec3* pos,
+                    std::vector<std::pair<int32_t, double>>* delta) {
+  // The vertices the new vertex joins on the interface: the edge's ends and the third vertices
+  // of the interface faces around it.
+  std::vector<int32_t> joined = {ring.a, ring.b};
+  if (!ring.closed) joined.push_back(ring.verts[0]), joined.push_back(ring.verts[ring.nt]);
+  for (int s = 0; s + (ring.closed ? 0 : 1) < ring.nt; ++s)
+    if (m.label(ring.tets[s]) != m.label(ring.tets[(s + 1) % ring.nt])) joined.push_back(ring.verts[s + 1]);
+  const int nj = int(joined.size());
+  std::vector<std::pair<int32_t, double>> dv;
+  auto score = [&](const Vec3& q) {
+    MoveTrial(ctx, m, q);
+    const double f = Objective(m.points(), c.new_tets, sin_floor, keep);
+    if (f == kRefused || !VolumeChange(ctx, m, c, &dv)) return kRefused;
+    const std::vector<Vec3>& p = m.points();
+    int32_t h = hint;
+    for (int i = 0; i < nj; ++i)
+      if (!ctx.patches.near(patch, 0.5 * (q + p[joined[i]]), &h)) return kRefused;
+    // The new triangles (q, a or b, third vertex).
+    for (int i = 2; i < nj; ++i)
+      for (int e = 0; e < 2; ++e)
+        if (!ctx.patches.near(patch, (q + p[joined[e]] + p[joined[i]]) / 3.0, &h)) return kRefused;
+    return f;
+  };
+  static const std::array<Vec3, 14> kDirs = [] {
+    std::array<Vec3, 14> d;
+    for (int i = 0; i < 3; ++i) d[2 * i] = Vec3::Unit(i), d[2 * i + 1] = -Vec3::Unit(i);
+    int k = 6;
+    for (int sx = -1; sx <= 1; sx += 2)
+      for (int sy = -1; sy <= 1; sy += 2)
+        for (int sz = -1; sz <= 1; sz += 2) d[k++] = Vec3(sx, sy, sz) / std::sqrt(3.0);
+    return d;
+  }();
+  const double scale = (m.points()[ring.b] - m.points()[ring.a]).norm();
+  Vec3 p = ctx.patches.closest(patch, start, &hint);
+  double best = score(p);
+  if (best == kRefused) return kRefused;
+  *delta = dv;
+  const double h_max = 0.25 * scale;
+  double h = h_max;
+  for (int it = 0; it < 200 && h > 1e-3 * scale; ++it) {
+    Vec3 step_best = p;
+    double q_best = best;
+    for (const Vec3& d : kDirs) {
+      int32_t th = hint;
+      const Vec3 trial = ctx.patches.closest(patch, p + h * d, &th);
+      const double q = score(trial);
+      if (q > q_best) q_best = q, step_best = trial, *delta = dv;
+    }
+    if (q_best > best) {
+      best = q_best, p = step_best;
+      h = std::min(2 * h, h_max);
+    } else {
+      h *= 0.5;
+    }
+  }
+  MoveTrial(ctx, m, p);
+  *pos = p;
+  return best;
+}
+
 // The split of ring's edge judged by T_f (floor sin_floor), every new tet keeping T >= t's
 // (EvalWedgeDivision).
 bool FlooredSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t,
@@ -259,6 +352,17 @@ bool FlooredSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t,
       MoveTrial(ctx, m, s);
       const double q = Objective(m.points(), c->new_tets, sin_floor, q0);
       if (q > best) best = q, best_pos = s;
+    }
+    // A surface vertex may also leave the edge for the input patch.
+    int32_t hint = -1;
+    const int32_t patch = c->cls == VertexClass::kSurface && c->parent >= 0 && ctx.patches.of_vertex
+                              ? ctx.patches.of_vertex(c->parent, &hint)
+                              : -1;
+    if (patch >= 0 && hint >= 0 && ctx.patches.closest && ctx.patches.near && best != kRefused) {
+      Vec3 pos = best_pos;
+      std::vector<std::pair<int32_t, double>> delta;
+      const double q = PlaceOnPatch(ctx, m, ring, *c, patch, hint, sin_floor, q0, best_pos, &pos, &delta);
+      if (q > best) best = q, best_pos = pos, c->volume_delta = std::move(delta);
     }
   }
   // The plain measure of the new tets at the chosen point (what the step ranks by).

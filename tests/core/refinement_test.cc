@@ -352,6 +352,97 @@ TEST(Refinement, SplitBetweenTwoCornersMakesACurveVertexOnTheCurveTheyBound) {
   for (auto [pair, area] : area0) EXPECT_NEAR(area1.at(pair), area, 1e-12);
 }
 
+// A sheet of label 1 one tet thick (poly52_small's worst tet, scaled): the tet (2, 3, 1, 0) has
+// two faces on the exterior, folding at edge (1, 3), and two on label 2 at edge (0, 2), where its
+// 141.5 deg is label 1's own wedge; its 19.4 deg at (2, 3) is a wedge too. The input boundary
+// there is a sphere through 1 and 3 bulging out of the chord.
+TEST(Refinement, WedgeDivisionOnAFoldPlacesTheSurfaceVertexOnTheInputPatch) {
+  SegmentedMesh input;
+  input.points = {{-0.0695, -0.4105, -0.3233}, {0.286, -0.4149, 0.0339}, {0.2708, 0.3124, 0.1781},
+                  {0.1028, 0.3827, -0.5408},   {-0.0567, -0.1111, 0.6148}, {-0.5334, 0.2414, 0.0372}};
+  input.tets = {{2, 3, 1, 0}, {0, 3, 5, 2}, {0, 2, 4, 1}, {0, 5, 4, 2}};
+  input.labels = {1, 2, 2, 2};
+  for (Tet& t : input.tets)
+    ASSERT_GT(Orient3d(input.points[t[0]], input.points[t[1]], input.points[t[2]], input.points[t[3]]), 0);
+  auto s = MakeSetup(input);
+  // (In a mesh this small no vertex is a surface vertex; vertex 0, on the fold's face (3, 1, 0),
+  // gives the new vertex its patch record.)
+  s->iface.vertex_class[0] = VertexClass::kSurface;
+  const int32_t t = 0;
+  auto largest_of_label_1 = [](const SegmentedMesh& m) {
+    double largest = 0;
+    for (size_t k = 0; k < m.tets.size(); ++k) {
+      if (m.labels[k] != 1) continue;
+      const Tet& x = m.tets[k];
+      const auto a = DihedralAngles(m.points[x[0]], m.points[x[1]], m.points[x[2]], m.points[x[3]]);
+      largest = std::max(largest, *std::max_element(a.begin(), a.end()) * 180 / M_PI);
+    }
+    return largest;
+  };
+  ASSERT_GT(largest_of_label_1(input), 141.0);
+  const Vec3 mid = 0.5 * (input.points[1] + input.points[3]);
+  const Vec3 chord = (input.points[3] - input.points[1]).normalized();
+  Vec3 out = mid - 0.5 * (input.points[0] + input.points[2]);
+  out = (out - out.dot(chord) * chord).normalized();
+  const Vec3 center = mid - 2.0 * out;
+  const double radius = (input.points[1] - center).norm();
+  ASSERT_NEAR((input.points[3] - center).norm(), radius, 1e-12);
+  const double q0 = s->m.quality(t);
+  s->ctx.bound = q0 + 1e-4;
+  // Without the input patches: the fold's split on its edge, which divides the 141.5 deg wedge
+  // but keeps the fold's 140.9 deg in both halves.
+  VertexCandidate c;
+  ASSERT_TRUE(refinement::EvalWedgeDivision(s->ctx, s->m, t, 1e-4, &c));
+  EXPECT_EQ(c.cls, VertexClass::kSurface);
+  EXPECT_TRUE(c.volume_delta.empty());
+  {
+    auto on_edge = MakeSetup(input);
+    Apply(*on_edge, c);
+    SegmentedMesh after = on_edge->mesh;
+    on_edge->m.Compact(after);
+    EXPECT_GT(largest_of_label_1(after), 140.9);
+  }
+  s->ctx.patches.of_vertex = [&](int32_t v, int32_t* hint) {
+    EXPECT_EQ(v, 0);
+    *hint = 3;
+    return 5;
+  };
+  s->ctx.patches.closest = [&](int32_t patch, const Vec3& p, int32_t* hint) {
+    EXPECT_EQ(patch, 5);
+    EXPECT_GE(*hint, 0);  // from vertex 0's record
+    return Vec3(center + radius * (p - center).normalized());
+  };
+  s->ctx.patches.near = [&](int32_t, const Vec3& p, int32_t*) {
+    return std::abs((p - center).norm() - radius) < 0.25;  // (vertex 2 is 0.36 inside)
+  };
+  // Where the budget (1e-3 of label 1's volume) does not allow leaving the edge, on the edge.
+  ASSERT_TRUE(refinement::EvalWedgeDivision(s->ctx, s->m, t, 1e-4, &c));
+  EXPECT_TRUE(c.volume_delta.empty());
+  // With room in the budget: off it, on the sphere.
+  s->budget.Init(s->m, 0.5);
+  ASSERT_TRUE(refinement::EvalWedgeDivision(s->ctx, s->m, t, 1e-4, &c));
+  EXPECT_EQ(c.cls, VertexClass::kSurface);
+  EXPECT_EQ(c.parent, 0);
+  EXPECT_GT(c.min_q, q0);
+  EXPECT_NEAR((c.point - center).norm(), radius, 1e-12);
+  const Vec3 off = c.point - input.points[1];
+  EXPECT_GT((off - chord.dot(off) * chord).norm(), 1e-3);
+  for (int32_t l : c.new_labels) EXPECT_EQ(l, 1);
+  Apply(*s, c);
+  SegmentedMesh after = s->mesh;
+  s->m.Compact(after);
+  EXPECT_EQ(after.points.size(), input.points.size() + 1);
+  EXPECT_EQ(NotPositive(after), 0);
+  EXPECT_LT(largest_of_label_1(after), 139.0);  // the fold opens
+  // Label 2 is as it was; label 1's volume changed by what the candidate says (the budget's).
+  const auto vol0 = Volumes(input), vol1 = Volumes(after);
+  EXPECT_NEAR(vol1.at(2), vol0.at(2), 1e-15);
+  ASSERT_EQ(c.volume_delta.size(), 1u);
+  EXPECT_EQ(c.volume_delta[0].first, 1);
+  EXPECT_NEAR(vol1.at(1) - vol0.at(1), c.volume_delta[0].second, 1e-15);
+  EXPECT_TRUE(s->budget.Allows(1, c.volume_delta[0].second));
+}
+
 TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
   PhantomOptions po;
   po.n = 6;
