@@ -158,6 +158,19 @@ bool CompositeStillValid(const Evaluation& e, int64_t at, const std::vector<int6
   return true;
 }
 
+// With t's vertices unstamped since `at` (skip() checked them): whether the apexes of its face
+// neighbours are too, i.e. (StillValid) every tet an evaluation of t reads is as it was at `at`.
+bool ApexesUnchanged(const MutableMesh& m, int32_t t, int64_t at,
+                     const std::vector<int64_t>& vertex_stamp) {
+  for (int f = 0; f < 4; ++f) {
+    const int32_t u = m.neighbor(t, f);
+    if (u == kNoTet) continue;
+    for (int32_t w : m.tet(u))
+      if (vertex_stamp[w] > at) return false;
+  }
+  return true;
+}
+
 // A composite must raise the bad tet's measure by this much (measure units).
 constexpr double kCompositeMargin = 1e-4;
 
@@ -215,6 +228,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<int64_t> tried_at(m.num_slots(), -1);
   std::array<int32_t, kMaxNew> slots;
   std::vector<int32_t> order;
+  std::vector<char> recheck;  // kept evaluated-in-vain across the start of the composite passes
   std::vector<std::vector<int32_t>> part_order;
   std::vector<Candidate> all;
   std::vector<int32_t> star;
@@ -316,8 +330,19 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
       for (size_t i = b0; i < b1; ++i) {
         const int32_t t = order[i];
         if (const int k = skip(t); k != 0) {
-          skipped += k == 2;
-          continue;
+          if (k == 2 && composite_passes == 1 && size_t(t) < recheck.size() && recheck[t]) {
+            // Kept from the plain passes (below): as evaluated again, in vain, now, when nothing
+            // it read changed since; else evaluated.
+            recheck[t] = 0;
+            if (ApexesUnchanged(m, t, tried_at[t], vertex_stamp)) {
+              tried_at[t] = ops;
+              ++skipped;
+              continue;
+            }
+          } else {
+            skipped += k == 2;
+            continue;
+          }
         }
         // (Every 16 bad tets once composites are tried: each may cost some ms.)
         if ((attempts++ & (composite_phase ? 15 : 63)) == 0 && cancelled && cancelled()) {
@@ -392,7 +417,16 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
     const bool plain_over = !composite_phase && (done == 0 || pass >= options.passes);
     if (plain_over && with_composites) {
       composite_phase = true;  // every bad tet gets evaluated again, with composites
-      std::fill(tried_at.begin(), tried_at.end(), -1);
+      // ... except those at or above both the composite and the surface threshold: only the
+      // plain operations are tried for them, and none of those asks the volume budget, so one
+      // evaluated in vain is in vain again while nothing it read changes (checked at its turn
+      // in the first composite pass, where it would be evaluated: ApexesUnchanged).
+      const double keep = std::max(options.flip_and_smooth_threshold, ctx.surface_threshold);
+      recheck.assign(m.num_slots(), 0);
+      for (int32_t t = 0; t < m.num_slots(); ++t) {
+        if (options.reuse_evaluations && tried_at[t] >= 0 && m.alive(t) && m.quality(t) >= keep) recheck[t] = 1;
+        else tried_at[t] = -1;
+      }
       continue;
     }
     if (done == 0) break;

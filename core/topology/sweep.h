@@ -33,9 +33,10 @@ struct SweepOptions {
   // Threads for evaluating the bad tets (0: all); the operations are applied by one, in order,
   // so the result does not depend on it.
   int threads = 0;
-  // Evaluations (and composites) made in parallel are used at commit when nothing they read has
+  // Evaluations (and composites) made in parallel are used at commit, and evaluations in vain
+  // of the plain passes carried into the first composite pass, when nothing they read has
   // changed. False: every bad tet is evaluated at its turn, by the committing thread (the
-  // reference the parallel evaluation must match exactly; for tests).
+  // reference these must match exactly; for tests).
   bool reuse_evaluations = true;
 };
 
