@@ -49,16 +49,26 @@ const char* OpName(Op op) {
 
 void VolumeBudget::Init(const MutableMesh& m, double relative) {
   const int64_t n = m.num_slots();
-  // The labels present, sorted: each thread lists those of its range of slots (one entry per run
-  // of equal labels), sorted and without repeats, and the lists are merged.
+  // The labels present, sorted: each thread lists those of its range of slots (an entry where
+  // the label is none of the last few listed), sorted and without repeats, and the lists are
+  // merged.
   const int threads = n > 16384 ? std::max(1, omp_get_max_threads()) : 1;
   std::vector<std::vector<int32_t>> seen(threads);
   FirstException ex;  // the lists allocate (core/parallel/first_exception.h)
 #pragma omp parallel for schedule(static, 1) num_threads(threads)
   for (int k = 0; k < threads; ++k) ex.Run([&] {
     std::vector<int32_t>& l = seen[k];
-    for (int64_t t = n * k / threads; t < n * (k + 1) / threads; ++t)
-      if (m.alive(int32_t(t)) && (l.empty() || l.back() != m.label(int32_t(t)))) l.push_back(m.label(int32_t(t)));
+    constexpr int kRecent = 8;
+    int32_t recent[kRecent];
+    int n_recent = 0;
+    for (int64_t t = n * k / threads; t < n * (k + 1) / threads; ++t) {
+      if (!m.alive(int32_t(t))) continue;
+      const int32_t label = m.label(int32_t(t));
+      int32_t* const end = recent + std::min(n_recent, kRecent);
+      if (std::find(recent, end, label) != end) continue;
+      l.push_back(label);
+      recent[n_recent++ % kRecent] = label;
+    }
     std::sort(l.begin(), l.end());
     l.erase(std::unique(l.begin(), l.end()), l.end());
   });
@@ -70,18 +80,21 @@ void VolumeBudget::Init(const MutableMesh& m, double relative) {
   // Each label's volume, its tets' signed volumes summed in slot order (the budget is a fraction
   // of it, so its rounding decides operations): the volumes in parallel, each label's sum by one
   // thread (core/parallel/keyed_sums.h), the same at any thread count.
+  // (Each tet's label index once, here: the sums' threads each read every key.)
   std::vector<double> tet_volume(n);
+  std::vector<int32_t> key(n);
 #pragma omp parallel for schedule(static) if (n > 16384)
   for (int64_t i = 0; i < n; ++i) {
     const int32_t t = int32_t(i);
+    key[i] = -1;
     if (!m.alive(t)) continue;
     const Tet& v = m.tet(t);
     const auto& p = m.points();
     tet_volume[i] = SignedVolume(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
+    key[i] = Index(m.label(t));
   }
   const std::vector<double> volume = KeyedSumsInOrder(
-      [&](int64_t i) { return m.alive(int32_t(i)) ? Index(m.label(int32_t(i))) : -1; }, tet_volume.data(), n,
-      int32_t(labels_.size()));
+      [&](int64_t i) { return key[i]; }, tet_volume.data(), n, int32_t(labels_.size()));
   budget_.resize(volume.size());
   for (size_t i = 0; i < volume.size(); ++i) budget_[i] = relative * std::abs(volume[i]);
   net_.assign(volume.size(), 0.0);
