@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <vector>
 
@@ -238,6 +239,19 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
   std::vector<Evaluation> evals;
   int64_t reused = 0, redone = 0, composites_reused = 0, composites_redone = 0;
   int64_t parallel_trials = 0;  // vertex placements of the composites evaluated in parallel
+  // Operations applied, by Op (counters once at the end: no keyed look-up per commit).
+  std::array<int64_t, int(Op::kMultiFaceRemoval) + 1> applied{};
+  // Wall seconds in the parallel evaluation of the blocks, and in their commits (one thread).
+  using Clock = std::chrono::steady_clock;
+  auto Seconds = [](Clock::time_point a) { return std::chrono::duration<double>(Clock::now() - a).count(); };
+  double evaluate_s = 0, commit_s = 0;
+  auto flush = [&] {
+    for (size_t k = 1; k < applied.size(); ++k) counters[OpName(Op(k))] += applied[k];
+    applied.fill(0);
+    counters["ms_evaluate"] += int64_t(evaluate_s * 1e3);
+    counters["ms_commit"] += int64_t(commit_s * 1e3);
+    evaluate_s = commit_s = 0;
+  };
   // Composites (costly) only once the single operations have done what they can: after the
   // plain passes end (nothing done, or the pass limit), up to `passes` more passes with them.
   const bool with_composites = options.flip_and_smooth_threshold > 0;
@@ -291,6 +305,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
       {
         FirstException ex;  // the budget logs allocate
         who.BlockStarts();
+        const auto eval0 = Clock::now();
         double cpu = 0;  // the threads' own CPU seconds in the loop (not their wait at its end)
 #pragma omp parallel num_threads(who.threads()) reduction(+ : cpu)
         {
@@ -324,9 +339,11 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
         ex.RethrowIfAny();
         // Only who evaluates changes, not what.
         who.BlockEnded(cpu);
+        evaluate_s += Seconds(eval0);
         for (size_t i = b0; i < b1; ++i)
           if (evals[i - b0].done && evals[i - b0].composite) parallel_trials += evals[i - b0].smoothed.trials;
       }
+      const auto commit0 = Clock::now();
       for (size_t i = b0; i < b1; ++i) {
         const int32_t t = order[i];
         if (const int k = skip(t); k != 0) {
@@ -346,6 +363,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
         }
         // (Every 16 bad tets once composites are tried: each may cost some ms.)
         if ((attempts++ & (composite_phase ? 15 : 63)) == 0 && cancelled && cancelled()) {
+          flush();
           counters["attempts"] += attempts;
           counters["skipped"] += skipped;
           return absl::CancelledError(
@@ -409,9 +427,10 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
         if (static_cast<size_t>(m.num_slots()) > tried_at.size()) tried_at.resize(m.num_slots(), -1);
         for (int i = 0; i < best.n_new; ++i) tried_at[slots[i]] = -1;
         for (int i = 0; i < best.n_vol; ++i) budget.Apply(best.vol_label[i], best.vol_delta[i]);
-        ++counters[OpName(best.op)];
+        ++applied[int(best.op)];
         ++done;
       }
+      commit_s += Seconds(commit0);
     }
     counters["passes"] = pass;
     const bool plain_over = !composite_phase && (done == 0 || pass >= options.passes);
@@ -431,6 +450,7 @@ absl::Status RunSweeps(MutableMesh& m, FlipContext& ctx, VolumeBudget& budget,
     }
     if (done == 0) break;
   }
+  flush();
   counters["attempts"] += attempts;
   counters["skipped"] += skipped;
   counters["smooth_trials"] += smoothed.trials + parallel_trials;

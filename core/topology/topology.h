@@ -69,7 +69,9 @@ struct TopologyReport {
   // moved); "attempts" (bad tets examined),
   // "skipped" (bad tets not re-examined: nothing changed at their vertices since they were
   // examined in vain), "passes" (sweeps run), "tets_before", "tets_after"; "ms_build", "ms_sweeps",
-  // "ms_compact": milliseconds spent building the adjacency, in the sweeps, writing back.
+  // "ms_compact": milliseconds spent building the adjacency, in the sweeps, writing back;
+  // "ms_evaluate", "ms_commit": of the sweeps, in the parallel evaluation and in the commits
+  // (one thread: the part that does not scale).
   std::map<std::string, int64_t> counters;
   // Net volume change per label (new - input), from the operations that moved an interface.
   std::map<int32_t, double> volume_change;

@@ -4,6 +4,7 @@
 // single operations alone.
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <map>
 #include <random>
 #include <string>
@@ -189,7 +190,8 @@ TEST(FlipAndSmooth, ParallelCompositesGiveTheSequentialResult) {
     ASSERT_TRUE(r.ok()) << r.status();
     EXPECT_GT(Composites(*r), 0);
     out.push_back(m);
-    for (const char* k : {"ms_build", "ms_sweeps", "ms_compact"}) r->counters.erase(k);  // times
+    for (auto it = r->counters.begin(); it != r->counters.end();)  // ms_*: times
+      it = it->first.rfind("ms_", 0) == 0 ? r->counters.erase(it) : std::next(it);
     counters.push_back(r->counters);
   }
   for (size_t k = 0; k < out.size(); ++k) {

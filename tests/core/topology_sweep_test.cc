@@ -4,6 +4,7 @@
 // leaves a valid mesh, bad input is refused with a message.
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <map>
 #include <string>
 #include <vector>
@@ -157,7 +158,8 @@ TEST(TopologySweep, ParallelEvaluationReusedOnlyWhereValid) {
     auto r = ImproveTopology(m, iface, o);
     ASSERT_TRUE(r.ok()) << r.status();
     out.push_back(m);
-    for (const char* k : {"ms_build", "ms_sweeps", "ms_compact"}) r->counters.erase(k);  // times
+    for (auto it = r->counters.begin(); it != r->counters.end();)  // ms_*: times
+      it = it->first.rfind("ms_", 0) == 0 ? r->counters.erase(it) : std::next(it);
     counters.push_back(r->counters);
   }
   for (size_t k = 0; k < out.size(); ++k) {
