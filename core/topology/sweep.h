@@ -4,7 +4,8 @@
 // until a pass changes nothing or the pass limit; then, with composites on, up to as many
 // passes again where a bad tet that no single operation lifts may get a composite
 // (flip_and_smooth.h). The bad tets of a pass are evaluated in blocks, in parallel, on the mesh
-// as it is at the block's start; then, in order and by one thread, each tet's evaluation is used
+// as it is at the block's start (in the composite passes with the composite too, for a tet no
+// single operation lifts); then, in order and by one thread, each tet's evaluation is used
 // if nothing it read has changed since, or redone, and its operation applied. That is what a
 // sequential sweep does, and the result does not depend on the thread count.
 #pragma once

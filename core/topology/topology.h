@@ -68,7 +68,10 @@ struct TopologyReport {
   // (a flat tet with two coplanar exterior faces deleted), "multi_face_removal"; "<op>+smooth" (composite: the operation, then one interior vertex
   // moved); "attempts" (bad tets examined),
   // "skipped" (bad tets not re-examined: nothing changed at their vertices since they were
-  // examined in vain), "passes" (sweeps run), "tets_before", "tets_after"; "ms_build", "ms_sweeps",
+  // examined in vain), "passes" (sweeps run), "evaluations_reused" / "evaluations_redone" and
+  // "composites_reused" / "composites_redone" (made in parallel and used at commit, or made
+  // again there), "smooth_trials" (composite vertex placements computed), "tets_before",
+  // "tets_after"; "ms_build", "ms_sweeps",
   // "ms_compact": milliseconds spent building the adjacency, in the sweeps, writing back;
   // "ms_evaluate", "ms_commit": of the sweeps, in the parallel evaluation and in the commits
   // (one thread: the part that does not scale).
