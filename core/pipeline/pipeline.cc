@@ -11,6 +11,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <map>
 #include <optional>
 
 #include "absl/strings/str_cat.h"
@@ -186,6 +187,13 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   ctx.cancelled = poll;
   // Per vertex, its class in the input (new vertices of aggressive mode: what they were made as).
   std::vector<VertexClass> input_class = ctx.iface.vertex_class;
+  // The input's patches (ctx.original numbers its patches as these), for aggressive mode.
+  const std::vector<InterfaceStructure::Patch> input_patches = ctx.iface.patches;
+  // And its smallest material wedge, where under 25.5 deg: there no mesh that keeps the curve
+  // reaches the 25 deg target, and aggressive mode's last steps aim at 0.5 deg under it.
+  const double input_wedge = options.mode == "aggressive" && !surface_only
+                                 ? SmallestMaterialWedge(mesh, neighbors, 25.5)
+                                 : 180.0;
 
   ImproveResult result;
   auto initial = ComputeStats(mesh, surface_only ? nullptr : &neighbors, poll);
@@ -454,6 +462,14 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     default_rounds = DefaultRoundsMesh{mesh,           ctx.iface,      neighbors, input_class,
                                        ctx.orig_patch, ctx.orig_curve, ctx.hint,  stats};
   }
+  // The input triangles of each label pair, for the refinement's surface splits where no vertex
+  // gives the new one its patch (RefineOptions::patches).
+  std::map<std::array<int32_t, 2>, std::vector<int32_t>> tris_of_pair;
+  if (aggressive)
+    for (size_t t = 0; t < ctx.original.triangles().size(); ++t) {
+      const InterfaceStructure::Patch& pp = input_patches[ctx.original.triangle_patch()[t]];
+      tris_of_pair[{pp.lo, pp.hi}].push_back(int32_t(t));
+    }
   for (int r = 1; aggressive && ok && r <= options.aggressive_rounds && !ctx.cancelled(); ++r) {
     const int it = ++result.iterations;
     const auto t0 = Clock::now();
@@ -507,6 +523,20 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     };
     // Wedge division's new surface vertices may go onto the input patch, off the split edge.
     const OriginalInterface& orig = ctx.original;
+    ro.patches.find = [&orig, &tris_of_pair, near2](int32_t lo, int32_t hi, const Vec3& p, int32_t* hint) {
+      auto it = tris_of_pair.find({lo, hi});
+      if (it == tris_of_pair.end()) return -1;
+      double best = near2;
+      int32_t found = -1;
+      for (int32_t t : it->second) {
+        const Tri& tr = orig.triangles()[t];
+        const Vec3 q = ClosestPointOnTriangle(p, orig.points()[tr[0]], orig.points()[tr[1]], orig.points()[tr[2]]);
+        if ((q - p).squaredNorm() <= best) best = (q - p).squaredNorm(), found = t;
+      }
+      if (found < 0) return -1;
+      *hint = found;
+      return orig.triangle_patch()[found];
+    };
     ro.patches.closest = [&orig](int32_t patch, const Vec3& p, int32_t* hint) { return orig.ClosestOnPatch(patch, p, hint); };
     ro.patches.near = [&orig, near2](int32_t patch, const Vec3& p, int32_t* hint) { return orig.PatchWithin(patch, p, near2, hint); };
     InterfaceStructure work = ctx.iface;
@@ -573,8 +603,27 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   // there wins back, mostly keeping Q. The steps move vertices only, so the positions (and the
   // hints and settled flags the moves updated) of the best mesh so far (BelowForTargets) are
   // kept, and put back after the last step where it is not that.
+  // The smallest-angle target those steps judge by: 25 deg, or 0.5 deg under the input's smallest
+  // material wedge where that is smaller (the min-angle term rescaled to it), so that they may
+  // trade angles above that target for Q.
+  const double min_target = std::max(1.0, std::min(25.0, input_wedge - 0.5)) * M_PI / 180.0;
+  const double min_term_scale = std::sin(25.0 * M_PI / 180.0) / std::sin(min_target);
+  auto judged = [&] {
+    TargetsFigure f = MeasureTargets(mesh);
+    f.worst_term[1] *= min_term_scale;
+    return f;
+  };
+  // A mesh meeting more of the three targets (worst terms at 1) is the better one there; among
+  // those meeting as many, BelowForTargets decides.
+  auto BelowInPolish = [](const TargetsFigure& a, const TargetsFigure& b) {
+    auto met = [](const TargetsFigure& f) {
+      return int(f.worst_term[0] >= 1.0) + int(f.worst_term[1] >= 1.0) + int(f.worst_term[2] >= 1.0);
+    };
+    if (met(a) != met(b)) return met(a) < met(b);
+    return BelowForTargets(a, b);
+  };
   auto polish_q = [&](const InteriorOptions& po) {
-    TargetsFigure best = MeasureTargets(mesh);
+    TargetsFigure best = judged();
     if (!(best.worst_term[0] < 1.0)) return;
     struct Positions {
       std::vector<Vec3> points, interior_snapshot;
@@ -599,8 +648,8 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
       run_step(steps[i] == &qo ? "polish_q" : "polish", result.iterations, [&] {
         StepOutcome s = InteriorSmoothing(ctx, *steps[i]);
         if (ctx.cancelled()) return s;
-        const TargetsFigure now = MeasureTargets(mesh);
-        const bool better = max_drift() <= 0.9 * options.max_volume_change && BelowForTargets(best, now);
+        const TargetsFigure now = judged();
+        const bool better = max_drift() <= 0.9 * options.max_volume_change && BelowInPolish(best, now);
         if (better) best = now, kept = save();
         // Where Q alone does not raise the worst Q (by BelowForTargets' 1e-3; an input wedge
         // can bound it), the steps after it have no gain to keep: done.

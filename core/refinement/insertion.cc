@@ -92,7 +92,7 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
     }
   }
   VertexClass nc;
-  int32_t parent = -1, curve = -1, curve_hint = -1;
+  int32_t parent = -1, curve = -1, curve_hint = -1, patch = -1, patch_hint = -1;
   if (interface_faces == 0) {
     nc = VertexClass::kInterior;
   } else {
@@ -114,7 +114,12 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
       nc = VertexClass::kSurface;
       for (int32_t x : {a, b, third[0], third[1]})
         if (parent < 0 && x >= 0 && cls[x] == VertexClass::kSurface) parent = x;
-      if (parent < 0) return false;  // no vertex to inherit the input patch from
+      // Where all four are on curves (a material sheet one tet thick) the input patch is found
+      // from the faces' label pair.
+      int32_t lo, hi;
+      if (parent < 0 && ctx.patches.find && RingLabelPair(m, ring, &lo, &hi))
+        patch = ctx.patches.find(lo, hi, 0.5 * (m.points()[a] + m.points()[b]), &patch_hint);
+      if (parent < 0 && patch < 0) return false;  // no vertex to inherit the input patch from
     }
   }
   const Vec3 pa = m.points()[a], pb = m.points()[b];
@@ -144,6 +149,24 @@ bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::E
   if (q == kRefused || q <= ctx.bound) return false;
   c->SetInsertion(VertexOp::kEdgeSplit, q, nv, pos, nc, parent, a, b);
   c->curve = curve, c->curve_hint = curve_hint;
+  c->patch = patch, c->patch_hint = patch_hint;
+  return true;
+}
+
+bool RingLabelPair(const MutableMesh& m, const topology::EdgeRing& ring, int32_t* lo, int32_t* hi) {
+  int32_t l[2] = {-1, -1};
+  int n = 0;
+  auto add = [&](int32_t x) {
+    if (x == l[0] || x == l[1]) return true;
+    if (n == 2) return false;
+    l[n++] = x;
+    return true;
+  };
+  if (!ring.closed && !add(0)) return false;  // the exterior
+  for (int s = 0; s < ring.nt; ++s)
+    if (!add(m.label(ring.tets[s]))) return false;
+  if (n != 2) return false;
+  *lo = std::min(l[0], l[1]), *hi = std::max(l[0], l[1]);
   return true;
 }
 

@@ -322,6 +322,7 @@ absl::StatusOr<RefineReport> RefineMesh(SegmentedMesh& mesh, InterfaceStructure&
       iface.vertex_class.push_back(c.cls);
       records.PushCopyOf(c.parent, c.cls);
       if (c.parent < 0 && c.curve >= 0) records.curve.back() = c.curve, records.hint.back() = c.curve_hint;
+      if (c.parent < 0 && c.patch >= 0) records.patch.back() = c.patch, records.hint.back() = c.patch_hint;
       // (An insertion off its split edge, on the input patch, moves the interface.)
       for (auto [l, dv] : c.volume_delta) budget.Apply(l, dv);
       if (c.cls == VertexClass::kCurve) {

@@ -75,6 +75,12 @@ struct RefineReport {
 // records give v, within the interface bound.
 using NearInputPatch = std::function<bool(int32_t v, const Vec3& point)>;
 
+// The smallest material wedge of `mesh` in degrees: over every edge and every label around it, the
+// sum of that label's dihedral angles at the edge, where under 180 (180 when there is none). Only
+// edges where some tet's angle is under `below` deg are walked (every angle of a wedge under it
+// is under it), so the answer is exact where it is under `below`.
+double SmallestMaterialWedge(const SegmentedMesh& mesh, const TetNeighbors& neighbors, double below);
+
 // Runs the step on `mesh` in place. `iface` gives the current vertex classes and curve edges
 // (its triangle lists are not used; on return the classes and curve edges are those of the
 // renumbered vertices, the rest stale); `records` are renumbered and extended alike.

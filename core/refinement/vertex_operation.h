@@ -49,6 +49,8 @@ struct VertexCandidate {
   // A new curve vertex with no curve vertex to inherit from (the split of an edge between two
   // corners): its input curve and a segment of it to start closest-point walks from.
   int32_t curve = -1, curve_hint = -1;
+  // Likewise a new surface vertex with no surface vertex to inherit from (InputPatches::find).
+  int32_t patch = -1, patch_hint = -1;
   // Per-label volume change (contractions on interfaces; splits change none).
   std::vector<std::pair<int32_t, double>> volume_delta;
 
@@ -57,6 +59,7 @@ struct VertexCandidate {
                     int32_t parent_vertex, int32_t a = -1, int32_t b = -1) {
     op = o, min_q = q, vertex = nv, point = pos, cls = c, parent = parent_vertex;
     target = -1, split_a = a, split_b = b, curve = -1, curve_hint = -1;
+    patch = -1, patch_hint = -1;
     volume_delta.clear();
   }
 };
@@ -71,8 +74,12 @@ using NearInput = std::function<bool(int32_t removed_vertex, const Vec3& point)>
 using CurveBetweenCorners = std::function<int32_t(const Vec3& a, const Vec3& b, int32_t* hint)>;
 
 // The input patches (OriginalInterface's numbering), for placing a new surface vertex on the
-// input surface rather than on its split edge (wedge division). Null members: not done.
+// input surface rather than on its split edge, and for the patch of one that no vertex of the
+// split gives a record (wedge division). Null members: not done / refused.
 struct InputPatches {
+  // The input patch of label pair (lo, hi) (lo < hi, 0 = exterior) nearest `p`, if it lies within
+  // the interface bound of p, and in *hint one of its triangles there; -1 when there is none.
+  std::function<int32_t(int32_t lo, int32_t hi, const Vec3& p, int32_t* hint)> find;
   // The input patch of surface vertex v's record, and in *hint a triangle of it near v.
   std::function<int32_t(int32_t v, int32_t* hint)> of_vertex;
   // The closest point to p on input patch `patch`, walking from triangle *hint (updated).
@@ -111,6 +118,10 @@ void EndTrial(const VertexOpContext& ctx, MutableMesh& m);
 // and every label its volume exactly).
 bool EvalEdgeSplit(const VertexOpContext& ctx, MutableMesh& m, const topology::EdgeRing& ring,
                    VertexCandidate* c);
+
+// The label pair (lo < hi, 0 = exterior) of the interface faces around ring's edge, where they
+// all separate the same two labels (an edge inside one patch's label pair); false otherwise.
+bool RingLabelPair(const MutableMesh& m, const topology::EdgeRing& ring, int32_t* lo, int32_t* hi);
 
 // Splits face `face` of tet t (and its neighbour across it) at one of its points: an interior
 // face's new vertex then moves to its max-min position; an interface or boundary triangle's

@@ -354,10 +354,11 @@ bool FlooredSplit(const VertexOpContext& ctx, MutableMesh& m, int32_t t,
       if (q > best) best = q, best_pos = s;
     }
     // A surface vertex may also leave the edge for the input patch.
-    int32_t hint = -1;
-    const int32_t patch = c->cls == VertexClass::kSurface && c->parent >= 0 && ctx.patches.of_vertex
-                              ? ctx.patches.of_vertex(c->parent, &hint)
-                              : -1;
+    int32_t hint = c->patch_hint;
+    const int32_t patch = c->cls != VertexClass::kSurface ? -1
+                          : c->parent < 0                 ? c->patch
+                          : ctx.patches.of_vertex         ? ctx.patches.of_vertex(c->parent, &hint)
+                                                          : -1;
     if (patch >= 0 && hint >= 0 && ctx.patches.closest && ctx.patches.near && best != kRefused) {
       Vec3 pos = best_pos;
       std::vector<std::pair<int32_t, double>> delta;
@@ -420,3 +421,59 @@ bool EvalWedgeDivision(const VertexOpContext& ctx, MutableMesh& m, int32_t t, do
 }
 
 }  // namespace tetflow::refinement
+
+namespace tetflow {
+
+double SmallestMaterialWedge(const SegmentedMesh& mesh, const TetNeighbors& nb, double below) {
+  const std::vector<Vec3>& p = mesh.points;
+  const double below_rad = below * M_PI / 180.0;
+  auto angle_at = [&](int32_t t, int32_t a, int32_t b) {
+    const Tet& v = mesh.tets[t];
+    const auto ang = DihedralAngles(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
+    for (int k = 0; k < 6; ++k)
+      if ((v[kTetEdges[k][0]] == a && v[kTetEdges[k][1]] == b) || (v[kTetEdges[k][0]] == b && v[kTetEdges[k][1]] == a))
+        return ang[k];
+    return 0.0;
+  };
+  auto local = [](const Tet& v, int32_t x) {
+    for (int i = 0; i < 4; ++i)
+      if (v[i] == x) return i;
+    return -1;
+  };
+  // Label l's angle sum at edge (a, b) of tet t: the ring walked both ways within the label.
+  auto wedge = [&](int32_t t, int32_t a, int32_t b) {
+    const Tet& v = mesh.tets[t];
+    int32_t others[2], n = 0;
+    for (int32_t x : v)
+      if (x != a && x != b) others[n++] = x;
+    double sum = angle_at(t, a, b);
+    for (int dir = 0; dir < 2; ++dir) {
+      // Leaving cur across the face opposite exit_opp (it holds a, b and keep) into u, whose
+      // fourth vertex z is then left behind across the face opposite keep.
+      int32_t cur = t, exit_opp = others[dir], keep = others[1 - dir];
+      for (int steps = 0; steps < 64; ++steps) {
+        const int32_t u = nb[cur][local(mesh.tets[cur], exit_opp)];
+        if (u == kNoTet || mesh.labels[u] != mesh.labels[t]) break;
+        if (u == t) return 2 * M_PI;  // the whole ring is the label's
+        sum += angle_at(u, a, b);
+        int32_t z = -1;
+        for (int32_t x : mesh.tets[u])
+          if (x != a && x != b && x != keep) z = x;
+        exit_opp = keep, keep = z, cur = u;
+      }
+    }
+    return sum;
+  };
+  double smallest = M_PI;
+  const int64_t n = int64_t(mesh.tets.size());
+#pragma omp parallel for schedule(static) reduction(min : smallest)
+  for (int64_t t = 0; t < n; ++t) {
+    const Tet& v = mesh.tets[t];
+    const auto ang = DihedralAngles(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
+    for (int k = 0; k < 6; ++k)
+      if (ang[k] < below_rad) smallest = std::min(smallest, wedge(int32_t(t), v[kTetEdges[k][0]], v[kTetEdges[k][1]]));
+  }
+  return std::min(180.0, smallest * 180.0 / M_PI);
+}
+
+}  // namespace tetflow

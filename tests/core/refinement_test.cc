@@ -365,9 +365,7 @@ TEST(Refinement, WedgeDivisionOnAFoldPlacesTheSurfaceVertexOnTheInputPatch) {
   for (Tet& t : input.tets)
     ASSERT_GT(Orient3d(input.points[t[0]], input.points[t[1]], input.points[t[2]], input.points[t[3]]), 0);
   auto s = MakeSetup(input);
-  // (In a mesh this small no vertex is a surface vertex; vertex 0, on the fold's face (3, 1, 0),
-  // gives the new vertex its patch record.)
-  s->iface.vertex_class[0] = VertexClass::kSurface;
+  for (int32_t v = 0; v < 4; ++v) ASSERT_NE(s->iface.vertex_class[v], VertexClass::kSurface);
   const int32_t t = 0;
   auto largest_of_label_1 = [](const SegmentedMesh& m) {
     double largest = 0;
@@ -389,10 +387,23 @@ TEST(Refinement, WedgeDivisionOnAFoldPlacesTheSurfaceVertexOnTheInputPatch) {
   ASSERT_NEAR((input.points[3] - center).norm(), radius, 1e-12);
   const double q0 = s->m.quality(t);
   s->ctx.bound = q0 + 1e-4;
-  // Without the input patches: the fold's split on its edge, which divides the 141.5 deg wedge
-  // but keeps the fold's 140.9 deg in both halves.
   VertexCandidate c;
+  // No vertex of the fold's faces is a surface vertex: without the input patches there is no
+  // record for the new vertex, and nothing divides the tet's wedges.
+  EXPECT_FALSE(refinement::EvalWedgeDivision(s->ctx, s->m, t, 1e-4, &c));
+  int pair_lo = -1, pair_hi = -1;
+  s->ctx.patches.find = [&](int32_t lo, int32_t hi, const Vec3&, int32_t* hint) {
+    pair_lo = lo, pair_hi = hi, *hint = 3;
+    return lo == 0 && hi == 1 ? 5 : -1;
+  };
+  // The patch found from the fold's label pair (label 1 | exterior), the split on its edge: it
+  // divides the 141.5 deg wedge but keeps the fold's 140.9 deg in both halves.
   ASSERT_TRUE(refinement::EvalWedgeDivision(s->ctx, s->m, t, 1e-4, &c));
+  EXPECT_EQ(pair_lo, 0);
+  EXPECT_EQ(pair_hi, 1);
+  EXPECT_EQ(c.parent, -1);
+  EXPECT_EQ(c.patch, 5);
+  EXPECT_EQ(c.patch_hint, 3);
   EXPECT_EQ(c.cls, VertexClass::kSurface);
   EXPECT_TRUE(c.volume_delta.empty());
   {
@@ -402,14 +413,9 @@ TEST(Refinement, WedgeDivisionOnAFoldPlacesTheSurfaceVertexOnTheInputPatch) {
     on_edge->m.Compact(after);
     EXPECT_GT(largest_of_label_1(after), 140.9);
   }
-  s->ctx.patches.of_vertex = [&](int32_t v, int32_t* hint) {
-    EXPECT_EQ(v, 0);
-    *hint = 3;
-    return 5;
-  };
   s->ctx.patches.closest = [&](int32_t patch, const Vec3& p, int32_t* hint) {
     EXPECT_EQ(patch, 5);
-    EXPECT_GE(*hint, 0);  // from vertex 0's record
+    EXPECT_GE(*hint, 0);
     return Vec3(center + radius * (p - center).normalized());
   };
   s->ctx.patches.near = [&](int32_t, const Vec3& p, int32_t*) {
@@ -422,12 +428,31 @@ TEST(Refinement, WedgeDivisionOnAFoldPlacesTheSurfaceVertexOnTheInputPatch) {
   s->budget.Init(s->m, 0.5);
   ASSERT_TRUE(refinement::EvalWedgeDivision(s->ctx, s->m, t, 1e-4, &c));
   EXPECT_EQ(c.cls, VertexClass::kSurface);
-  EXPECT_EQ(c.parent, 0);
+  EXPECT_EQ(c.parent, -1);
+  EXPECT_EQ(c.patch, 5);
   EXPECT_GT(c.min_q, q0);
   EXPECT_NEAR((c.point - center).norm(), radius, 1e-12);
   const Vec3 off = c.point - input.points[1];
   EXPECT_GT((off - chord.dot(off) * chord).norm(), 1e-3);
   for (int32_t l : c.new_labels) EXPECT_EQ(l, 1);
+  {
+    // Where a vertex of the fold's faces is a surface vertex, its record gives the patch.
+    auto with_record = MakeSetup(input);
+    with_record->iface.vertex_class[0] = VertexClass::kSurface;
+    with_record->ctx.bound = q0 + 1e-4;
+    with_record->ctx.patches = s->ctx.patches;
+    with_record->ctx.patches.find = nullptr;
+    with_record->ctx.patches.of_vertex = [&](int32_t v, int32_t* hint) {
+      EXPECT_EQ(v, 0);
+      *hint = 3;
+      return 5;
+    };
+    with_record->budget.Init(with_record->m, 0.5);
+    VertexCandidate r;
+    ASSERT_TRUE(refinement::EvalWedgeDivision(with_record->ctx, with_record->m, t, 1e-4, &r));
+    EXPECT_EQ(r.parent, 0);
+    EXPECT_NEAR((r.point - center).norm(), radius, 1e-12);
+  }
   Apply(*s, c);
   SegmentedMesh after = s->mesh;
   s->m.Compact(after);
@@ -441,6 +466,34 @@ TEST(Refinement, WedgeDivisionOnAFoldPlacesTheSurfaceVertexOnTheInputPatch) {
   EXPECT_EQ(c.volume_delta[0].first, 1);
   EXPECT_NEAR(vol1.at(1) - vol0.at(1), c.volume_delta[0].second, 1e-15);
   EXPECT_TRUE(s->budget.Allows(1, c.volume_delta[0].second));
+}
+
+// The smallest material wedge against every edge's per-label angle sums, counted tet by tet.
+TEST(Refinement, SmallestMaterialWedgeIsTheLeastPerLabelAngleSumAtAnEdge) {
+  SegmentedMesh fold;
+  fold.points = {{-0.0695, -0.4105, -0.3233}, {0.286, -0.4149, 0.0339}, {0.2708, 0.3124, 0.1781},
+                 {0.1028, 0.3827, -0.5408},   {-0.0567, -0.1111, 0.6148}, {-0.5334, 0.2414, 0.0372}};
+  fold.tets = {{2, 3, 1, 0}, {0, 3, 5, 2}, {0, 2, 4, 1}, {0, 5, 4, 2}};
+  fold.labels = {1, 2, 2, 2};
+  SegmentedMesh grid = MakeLabeledGrid(3, 1.0, {});
+  for (size_t t = 0; t < grid.tets.size(); ++t)
+    if (grid.points[grid.tets[t][0]][0] < 1.5) grid.labels[t] = 2;
+  for (const SegmentedMesh* m : {&fold, &grid}) {
+    std::map<std::pair<uint64_t, int32_t>, double> sums;
+    for (size_t t = 0; t < m->tets.size(); ++t) {
+      const Tet& x = m->tets[t];
+      const auto a = DihedralAngles(m->points[x[0]], m->points[x[1]], m->points[x[2]], m->points[x[3]]);
+      for (int k = 0; k < 6; ++k)
+        sums[{EdgeKey(x[kTetEdges[k][0]], x[kTetEdges[k][1]]), m->labels[t]}] += a[k] * 180 / M_PI;
+    }
+    double least = 180;
+    for (auto [key, sum] : sums)
+      if (sum < 179.999) least = std::min(least, sum);
+    auto nb = BuildTetNeighbors(*m);
+    ASSERT_TRUE(nb.ok());
+    EXPECT_NEAR(SmallestMaterialWedge(*m, *nb, 180.0), least, 1e-9);
+    if (least < 25.5) EXPECT_NEAR(SmallestMaterialWedge(*m, *nb, 25.5), least, 1e-9);
+  }
 }
 
 TEST(Refinement, WholeStepKeepsLabelsPatchesCornersAndNumbering) {
@@ -572,19 +625,22 @@ TEST(Refinement, AggressiveModeBeatsDefaultModeWithinTheFidelityBounds) {
 }
 
 // Aggressive mode's last steps where Q is under 0.3 (a max-min on Q alone and the targets polish,
-// in turn, five steps) end with the best mesh of the sequence: none of the targets' worst terms (each
-// capped at 1, sorted, lowest first) lower than where they started, and where a step is not
-// the best so far and nothing follows it, the best positions are put back. The max-min on Q
-// never lowers the worst Q.
+// in turn, five steps) end with the best mesh of the sequence: meeting no fewer of the three
+// targets than where they started (the smallest-angle one min(25 deg, the input's smallest
+// material wedge - 0.5 deg)) and, meeting as many, none of the worst terms (each capped at 1,
+// sorted, lowest first) lower; and where a step is not the best so far and nothing follows it,
+// the best positions are put back. The max-min on Q never lowers the worst Q.
 TEST(Refinement, AggressiveModesQPolishEndsWithTheBestMeshItMade) {
-  auto terms = [](const QualityStats& s) {
+  double min_target = 25;
+  auto terms = [&](const QualityStats& s) {
     const double deg = M_PI / 180;
-    std::array<double, 3> t = {s.q_min / 0.3, std::sin(s.dihedral_min * deg) / std::sin(25 * deg),
+    std::array<double, 3> t = {s.q_min / 0.3, std::sin(s.dihedral_min * deg) / std::sin(min_target * deg),
                                s.dihedral_max <= 90 ? 2.0 : std::sin(s.dihedral_max * deg) / std::sin(140 * deg)};
     for (double& x : t) x = std::min(x, 1.0);
     std::sort(t.begin(), t.end());
     return t;
   };
+  auto met = [](const std::array<double, 3>& t) { return int(t[0] >= 1) + int(t[1] >= 1) + int(t[2] >= 1); };
   int ran = 0;
   for (uint64_t seed : {1, 2, 3}) {
     PhantomOptions po;
@@ -593,6 +649,9 @@ TEST(Refinement, AggressiveModesQPolishEndsWithTheBestMeshItMade) {
     po.seed = seed;
     SegmentedMesh mesh = MakeVoxelPhantom(po);
     for (Vec3& p : mesh.points) p.z() *= 0.5;  // flattened: Q under 0.3 is left for the last steps
+    auto nb = BuildTetNeighbors(mesh);
+    ASSERT_TRUE(nb.ok());
+    min_target = std::max(1.0, std::min(25.0, SmallestMaterialWedge(mesh, *nb, 25.5) - 0.5));
     ImproveOptions o;
     o.mode = "aggressive";
     o.threads = 2;
@@ -613,7 +672,8 @@ TEST(Refinement, AggressiveModesQPolishEndsWithTheBestMeshItMade) {
     EXPECT_LE(end - first, 4u);
     const QualityStats& last = reports[end].stats;
     const auto a = terms(last), b = terms(start);
-    for (int k = 0; k < 3; ++k)
+    EXPECT_GE(met(a), met(b)) << "seed " << seed;
+    for (int k = 0; k < 3 && met(a) == met(b); ++k)
       if (std::abs(a[k] - b[k]) > 1e-3) {
         EXPECT_GT(a[k], b[k]) << "seed " << seed << " term " << k;
         break;
