@@ -96,23 +96,23 @@ OriginalInterface::OriginalInterface(const std::vector<Vec3>& points, const Inte
     for (int32_t corner : triangles_[s]) m += vtri_offsets_[corner + 1] - vtri_offsets_[corner];
     return m;
   };
-  ring_offsets_.assign(ntri + 1, 0);
-  ring_same_.resize(ntri);
+  ring_span_.resize(ntri);
 #pragma omp parallel if (ntri > 16384)
   {
     std::vector<RingRecord> buf;
 #pragma omp for schedule(static)
     for (int64_t s = 0; s < ntri; ++s) {
       buf.resize(fans_size(s));
-      ring_offsets_[s + 1] = ring_of(s, buf.data(), &ring_same_[s]);
+      ring_span_[s].size = ring_of(s, buf.data(), &ring_span_[s].same);
     }
   }
-  for (int64_t s = 0; s < ntri; ++s) ring_offsets_[s + 1] += ring_offsets_[s];
-  ring_.resize(ring_offsets_[ntri]);
+  int64_t total = 0;
+  for (RingSpan& r : ring_span_) r.begin = total, total += r.size;
+  ring_.resize(total);
 #pragma omp parallel for schedule(static) if (ntri > 16384)
   for (int64_t s = 0; s < ntri; ++s) {
     int32_t same;
-    ring_of(s, ring_.data() + ring_offsets_[s], &same);
+    ring_of(s, ring_.data() + ring_span_[s].begin, &same);
   }
   vertex_curve_pos_.assign(n, -1);
   for (const auto& c : curves_)
@@ -139,6 +139,9 @@ template <typename Stop>
 double OriginalInterface::WalkPatch(int32_t patch, const Vec3& p, int32_t* hint, Vec3* point,
                                     const Stop& stop) const {
   int32_t best = *hint;
+  // The start's ring is read next unless the start alone answers: fetched while it is measured.
+  const RingSpan& r0 = ring_span_[best];
+  __builtin_prefetch(ring_.data() + r0.begin);
   const TriRecord& t0 = tri_[best];
   Vec3 best_point = ClosestPointOnTriangle(p, t0.p[0], t0.p[1], t0.p[2]);
   double best_d = (best_point - p).squaredNorm();
@@ -158,8 +161,9 @@ double OriginalInterface::WalkPatch(int32_t patch, const Vec3& p, int32_t* hint,
     const int32_t start = best;
     // A start of another patch (a hint from elsewhere) takes its whole ring, filtered.
     const bool own = triangle_patch_[start] == patch;
-    const int64_t k0 = ring_offsets_[start];
-    const int64_t k1 = own ? k0 + ring_same_[start] : ring_offsets_[start + 1];
+    const RingSpan& span = ring_span_[start];
+    const int64_t k0 = span.begin;
+    const int64_t k1 = k0 + (own ? span.same : span.size);
     for (int64_t k = k0; k < k1; ++k) {
       const RingRecord& f = ring_[k];
       const int32_t t = f.t;

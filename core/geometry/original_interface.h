@@ -63,11 +63,14 @@ class OriginalInterface {
   std::vector<TriRecord> tri_;
   // Per triangle s, the walk's candidates from s: the triangles of its corners' fans, in the
   // order corner by corner, fan by fan, each once, s left out; those of s's patch first (the
-  // first ring_same_[s] records), then the others, each part in that order. Each record holds
+  // first ring_span_[s].same records), then the others, each part in that order. Each record holds
   // the candidate's bounding sphere, so that the walk reads one consecutive run of memory.
-  std::vector<int64_t> ring_offsets_;
+  struct RingSpan {  // where s's ring is: ring_[begin, begin + same) its patch's, then to end
+    int64_t begin;
+    int32_t same, size;
+  };
+  std::vector<RingSpan> ring_span_;  // one record per triangle: one memory access per round
   std::vector<RingRecord> ring_;
-  std::vector<int32_t> ring_same_;
   std::vector<int32_t> vertex_curve_pos_;  // index of the vertex in its curve's list, or -1
   std::vector<int32_t> vertex_curve_;
 };
