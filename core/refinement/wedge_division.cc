@@ -427,13 +427,16 @@ namespace tetflow {
 double SmallestMaterialWedge(const SegmentedMesh& mesh, const TetNeighbors& nb, double below) {
   const std::vector<Vec3>& p = mesh.points;
   const double below_rad = below * M_PI / 180.0;
+  // The dihedral angle of tet t at its edge (a, b): between c - a and d - a, both made
+  // perpendicular to the edge (atan2 of their cross and dot products).
   auto angle_at = [&](int32_t t, int32_t a, int32_t b) {
-    const Tet& v = mesh.tets[t];
-    const auto ang = DihedralAngles(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
-    for (int k = 0; k < 6; ++k)
-      if ((v[kTetEdges[k][0]] == a && v[kTetEdges[k][1]] == b) || (v[kTetEdges[k][0]] == b && v[kTetEdges[k][1]] == a))
-        return ang[k];
-    return 0.0;
+    int32_t cd[2], n = 0;
+    for (int32_t x : mesh.tets[t])
+      if (x != a && x != b) cd[n++] = x;
+    const Vec3 e = (p[b] - p[a]).normalized();
+    Vec3 u = p[cd[0]] - p[a], w = p[cd[1]] - p[a];
+    u -= u.dot(e) * e, w -= w.dot(e) * e;
+    return std::atan2(u.cross(w).norm(), u.dot(w));
   };
   auto local = [](const Tet& v, int32_t x) {
     for (int i = 0; i < 4; ++i)
@@ -469,6 +472,7 @@ double SmallestMaterialWedge(const SegmentedMesh& mesh, const TetNeighbors& nb, 
 #pragma omp parallel for schedule(static) reduction(min : smallest)
   for (int64_t t = 0; t < n; ++t) {
     const Tet& v = mesh.tets[t];
+    if (!(DihedralMinMax(p[v[0]], p[v[1]], p[v[2]], p[v[3]]).min < below_rad)) continue;
     const auto ang = DihedralAngles(p[v[0]], p[v[1]], p[v[2]], p[v[3]]);
     for (int k = 0; k < 6; ++k)
       if (ang[k] < below_rad) smallest = std::min(smallest, wedge(int32_t(t), v[kTetEdges[k][0]], v[kTetEdges[k][1]]));
