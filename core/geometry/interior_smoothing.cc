@@ -279,6 +279,7 @@ TetMeasure MeasureOf(const std::string& name) {
   if (name == "dihedral") return TetMeasure::kDihedral;
   if (name == "q+dihedral") return TetMeasure::kQDihedral;
   if (name == "targets") return TetMeasure::kTargets;
+  if (name == "q-capped") return TetMeasure::kQCapped;
   return TetMeasure::kQ;
 }
 

@@ -46,7 +46,7 @@ int64_t LabelVolumeCorrection(GeomContext& ctx, const std::map<int32_t, double>&
 struct InteriorOptions {
   int iterations = 4;               // sweeps over the active vertices
   std::string objective = "worst";  // "paper" | "worst" | "paper+worst"
-  std::string measure = "q";        // "q" (eq. (1)) | "dihedral" | "q+dihedral" (see TetMeasure)
+  std::string measure = "q";        // "q" (eq. (1)) | "dihedral" | "q+dihedral" | "targets" | "q-capped" (see TetMeasure)
   bool move_interface = true;       // also slide surface/curve vertices within their class
   double target_quality = 0.6;      // vertices whose worst incident measure is above it are left alone
 };

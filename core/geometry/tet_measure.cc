@@ -25,9 +25,14 @@ Vec3 LiuJoeQGradient(const Vec3* p[4], int i) {
 
 namespace {
 
+// How DihedralScores scores an angle: warped (kDihedral), the targets' terms (kTargets), or the
+// targets' obtuse terms alone (kQCapped).
+enum class Scoring { kWarped, kTargets, kCapped };
+
 // The six scored angles s_e of the tet and, for vertex i >= 0, their gradients. Returns false for
 // a degenerate tet (a face of zero area).
-bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6], bool targets) {
+bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6], Scoring scoring) {
+  const bool targets = scoring != Scoring::kWarped;
   Vec3 N[4];  // N[k]: outward normal (2 x area) of the face opposite k, for a positive tet
   double N2[4];
   for (int k = 0; k < 4; ++k) {
@@ -53,6 +58,11 @@ bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6], bool target
       const double r = len[c] * len[d];
       norm = x >= 0 ? kTargetsSinMin : kTargetsSinMax;
       s[e] = y / r / norm, slope = x / r;
+      if (scoring == Scoring::kCapped && x >= 0) {  // acute: not scored (never the minimum)
+        s[e] = 1e300;
+        if (i >= 0) g[e] = Vec3::Zero();
+        continue;
+      }
     } else if (const double theta = std::atan2(y, x); theta <= M_PI / 2) {
       s[e] = std::sin(theta) / norm, slope = std::cos(theta);
     } else {
@@ -81,13 +91,38 @@ bool DihedralScores(const Vec3* p[4], int i, double s[6], Vec3 g[6], bool target
   return true;
 }
 
+Scoring ScoringOf(TetMeasure m) {
+  if (m == TetMeasure::kTargets) return Scoring::kTargets;
+  if (m == TetMeasure::kQCapped) return Scoring::kCapped;
+  return Scoring::kWarped;
+}
+
+// kQCapped: min(Q / 0.3, min over obtuse theta of sin(theta) / sin(140 deg)).
+double QCappedMeasure(const Vec3* p[4], int i, Vec3* grad) {
+  if (grad) *grad = Vec3::Zero();
+  const double q = LiuJoeQ(*p[0], *p[1], *p[2], *p[3]) / kTargetsQ;
+  double s[6];
+  Vec3 g[6];
+  if (!DihedralScores(p, grad ? i : -1, s, g, Scoring::kCapped)) return 0;
+  if (!(SignedVolume(*p[0], *p[1], *p[2], *p[3]) > 0)) return -1;
+  int best = 0;
+  for (int e = 1; e < 6; ++e)
+    if (s[e] < s[best]) best = e;
+  if (s[best] < q) {
+    if (grad && i >= 0) *grad = g[best];
+    return s[best];
+  }
+  if (grad && i >= 0) *grad = LiuJoeQGradient(p, i) / kTargetsQ;
+  return q;
+}
+
 }  // namespace
 
 double DihedralMeasure(const Vec3* p[4], int i, Vec3* grad, bool targets) {
   if (grad) *grad = Vec3::Zero();
   double s[6];
   Vec3 g[6];
-  if (!DihedralScores(p, grad ? i : -1, s, g, targets)) return 0;
+  if (!DihedralScores(p, grad ? i : -1, s, g, targets ? Scoring::kTargets : Scoring::kWarped)) return 0;
   if (!(SignedVolume(*p[0], *p[1], *p[2], *p[3]) > 0)) return -1;
   int best = 0;
   for (int e = 1; e < 6; ++e)
@@ -101,11 +136,11 @@ int MeasureComponents(TetMeasure m, const Vec3* p[4], int i, double limit, Vec3*
   if (m != TetMeasure::kQ) {
     double s[6];
     Vec3 g[6];
-    if (!DihedralScores(p, i, s, g, m == TetMeasure::kTargets)) return 0;
+    if (!DihedralScores(p, i, s, g, ScoringOf(m))) return 0;
     for (int e = 0; e < 6; ++e)
       if (s[e] <= limit) grads[n++] = g[e];
   }
-  const double qs = m == TetMeasure::kTargets ? 1.0 / kTargetsQ : 1.0;
+  const double qs = m == TetMeasure::kTargets || m == TetMeasure::kQCapped ? 1.0 / kTargetsQ : 1.0;
   if (m != TetMeasure::kDihedral && qs * LiuJoeQ(*p[0], *p[1], *p[2], *p[3]) <= limit)
     grads[n++] = qs * LiuJoeQGradient(p, i);
   return n;
@@ -118,6 +153,7 @@ double MeasureTet(TetMeasure m, const Vec3* p[4], int i, Vec3* grad) {
     if (grad) *grad = LiuJoeQGradient(p, i);
     return q;
   }
+  if (m == TetMeasure::kQCapped) return QCappedMeasure(p, i, grad);
   const bool targets = m == TetMeasure::kTargets;
   const double qs = targets ? 1.0 / kTargetsQ : 1.0;
   Vec3 gd;

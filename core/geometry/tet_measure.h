@@ -12,6 +12,7 @@ enum class TetMeasure {
   kDihedral,   // S = min over the six dihedral angles of w(theta) sin(theta), see below
   kQDihedral,  // min(Q, S)
   kTargets,    // aggressive mode's targets: min(Q / 0.3, angles scored against 25 and 140 deg)
+  kQCapped,    // min(Q / 0.3, obtuse angles scored against 140 deg): Q that may not open past 140
 };
 
 // The dihedral measure of the targets: s(theta) = sin(theta) / sin(70.53 deg) for acute angles
@@ -28,6 +29,12 @@ inline constexpr double kObtuseWarp = 78.0 / 70.0;  // maps 160 deg to 168 = 180
 inline constexpr double kTargetsQ = 0.3;
 inline constexpr double kTargetsSinMin = 0.42261826174069944;  // sin(25 deg)
 inline constexpr double kTargetsSinMax = 0.64278760968653925;  // sin(140 deg)
+
+// kQCapped: Q / 0.3 capped by the obtuse-angle terms of the targets, sin(theta) / sin(140 deg)
+// for each obtuse theta (acute angles are not scored): 1 where a tet has Q 0.3 and no angle over
+// 140 deg, under 1 past 140 deg whatever its Q. Aggressive mode's Q polish raises it where an
+// input wedge pins the targets' smallest-angle term (so the targets measure cannot raise Q) and
+// Q alone would open tets past the max-angle target.
 
 // Dihedral measure of the tet (p0..p3) and, when `grad` is given, its gradient with respect to
 // vertex i (of the angle attaining the minimum); with `targets`, the angles scored as above.

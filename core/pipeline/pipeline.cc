@@ -600,9 +600,12 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
   // and the targets polish in turn, five steps. The targets measure lets a tet's Q fall as far as
   // the worst term of its star, and where an input wedge pins that term Q ends under 0.3 though
   // it could rise; Q alone raises it but may cost the max angle, which the targets polish from
-  // there wins back, mostly keeping Q. The steps move vertices only, so the positions (and the
-  // hints and settled flags the moves updated) of the best mesh so far (BelowForTargets) are
-  // kept, and put back after the last step where it is not that.
+  // there wins back, mostly keeping Q. Where it does not, the middle Q step, its measure capped
+  // by the max-angle term (TetMeasure::kQCapped: a tet past 140 deg scores under 1 whatever its
+  // Q), closes such tets, and the last Q step starts from there (poly52_small ends 20.59..139.77
+  // Q 0.303; with Q alone in all three, 20.35..140.19). The steps move vertices only, so the
+  // positions (and the hints and settled flags the moves updated) of the best mesh so far
+  // (BelowForTargets) are kept, and put back after the last step where it is not that.
   // The smallest-angle target those steps judge by: 25 deg, or 0.5 deg under the input's smallest
   // material wedge where that is smaller (the min-angle term rescaled to it), so that they may
   // trade angles above that target for Q.
@@ -640,12 +643,15 @@ absl::StatusOr<ImproveResult> Improve(SegmentedMesh& mesh, const ImproveOptions&
     qo.measure = "q";
     qo.target_quality = topology::kTargetQ;
     qo.iterations = 8;
-    const InteriorOptions* steps[] = {&qo, &po, &qo, &po, &qo};
+    InteriorOptions qc = qo;
+    qc.measure = "q-capped";
+    qc.target_quality = 1.0;  // the measure is 1 at Q 0.3 and 140 deg
+    const InteriorOptions* steps[] = {&qo, &po, &qc, &po, &qo};
     constexpr int kSteps = 5;
     const double q_term = best.worst_term[0];
     bool last = false;
     for (int i = 0; i < kSteps && !last && !ctx.cancelled(); ++i) {
-      run_step(steps[i] == &qo ? "polish_q" : "polish", result.iterations, [&] {
+      run_step(steps[i] != &po ? "polish_q" : "polish", result.iterations, [&] {
         StepOutcome s = InteriorSmoothing(ctx, *steps[i]);
         if (ctx.cancelled()) return s;
         const TargetsFigure now = judged();

@@ -239,7 +239,7 @@ TEST(TetMeasure, RegularScoresOneAndGradientsMatchFiniteDifferences) {
       EXPECT_NEAR(std::min(MeasureTet(TetMeasure::kTargets, q), cap), t, 1e-12);
       below_cap += t < cap;
     }
-    for (TetMeasure m : {TetMeasure::kQ, TetMeasure::kDihedral, TetMeasure::kTargets})
+    for (TetMeasure m : {TetMeasure::kQ, TetMeasure::kDihedral, TetMeasure::kTargets, TetMeasure::kQCapped})
       for (int i = 0; i < 4; ++i) {
         const Vec3* q[4] = {&p[0], &p[1], &p[2], &p[3]};
         Vec3 g;
@@ -256,6 +256,43 @@ TEST(TetMeasure, RegularScoresOneAndGradientsMatchFiniteDifferences) {
       }
   }
   EXPECT_GE(below_cap, 5);
+}
+
+// kQCapped = min(Q / 0.3, sin(theta) / sin(140 deg) over the obtuse angles): a tet opened past
+// 140 deg scores below 1 by its obtuse term though its Q is over 0.3; one under 140 deg scores
+// Q / 0.3, however small its smallest angle (acute angles are not scored).
+TEST(TetMeasure, QCappedIsQOverTargetUnlessAnAngleIsPast140Degrees) {
+  // Edge (0, 1) on the z axis; vertex 3 turned by `a` around it from vertex 2: the dihedral angle
+  // at that edge is a.
+  auto tet = [](double a, double h) {
+    const double r = a * M_PI / 180;
+    return std::vector<Vec3>{Vec3(0, 0, 0), Vec3(0, 0, 1), Vec3(h, 0, 0.5), Vec3(h * std::cos(r), h * std::sin(r), 0.5)};
+  };
+  auto check = [](std::vector<Vec3> p, bool past_140) {
+    if (SignedVolume(p[0], p[1], p[2], p[3]) < 0) std::swap(p[2], p[3]);
+    const Vec3* q[4] = {&p[0], &p[1], &p[2], &p[3]};
+    const double lq = LiuJoeQ(p[0], p[1], p[2], p[3]);
+    const DihedralRange r = DihedralMinMax(p[0], p[1], p[2], p[3]);
+    const double m = MeasureTet(TetMeasure::kQCapped, q);
+    EXPECT_EQ(r.max > 140 * M_PI / 180, past_140);
+    if (past_140) {
+      EXPECT_GT(lq, 0.3);  // Q alone would call it a pass
+      EXPECT_NEAR(m, std::sin(r.max) / std::sin(140 * M_PI / 180), 1e-12);
+      EXPECT_LT(m, 1.0);
+    } else {
+      EXPECT_LT(lq, 0.3);
+      EXPECT_NEAR(m, lq / 0.3, 1e-12);
+    }
+    return m;
+  };
+  check(tet(145, 1.2), true);   // a 145 deg wedge of Q 0.366
+  check(tet(139, 2.5), false);  // a 139 deg one of Q 0.249
+  // A 20 deg wedge of Q 0.262: its smallest angle, which the targets score (sin 20 / sin 25 =
+  // 0.81), is not scored.
+  std::vector<Vec3> w = tet(20, 0.4);
+  if (SignedVolume(w[0], w[1], w[2], w[3]) < 0) std::swap(w[2], w[3]);
+  const Vec3* wq[4] = {&w[0], &w[1], &w[2], &w[3]};
+  EXPECT_GT(check(w, false), MeasureTet(TetMeasure::kTargets, wq) + 0.05);
 }
 
 TEST(MoveGuard, EveryVertexStaysInItsClass) {
