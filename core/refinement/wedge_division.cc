@@ -77,13 +77,13 @@ double Objective(const std::vector<Vec3>& p, const std::vector<Tet>& tets, doubl
   return worst;
 }
 
-// Max-min placement of the trial vertex nv by the objective above: a compass search over the
-// axes and the cube's diagonals from `start`, the steepest gain taken, the step doubled after a
-// gain and halved otherwise, from a quarter of `scale` down to 1e-3 of it. Returns the
-// objective at *pos.
-double PlaceByObjective(const VertexOpContext& ctx, MutableMesh& m, const std::vector<Tet>& tets,
-                        double sin_floor, double keep, const Vec3& start, double scale,
-                        Vec3* pos) {
+// Compass search for the max of eval from p (objective *best there): the axes and the cube's
+// diagonals, the steepest gain of each step taken, the step doubled after a gain and halved
+// otherwise, from a quarter of `scale` down to 1e-3 of it. eval(x, &at) scores the trial at x
+// (or at the point it maps x to, written to at); on_step_best runs whenever a trial becomes
+// its step's best. Returns the final point; *best is its objective.
+template <typename Eval, typename OnStepBest>
+Vec3 CompassSearch(Vec3 p, double* best, double scale, Eval eval, OnStepBest on_step_best) {
   static const std::array<Vec3, 14> kDirs = [] {
     std::array<Vec3, 14> d;
     for (int i = 0; i < 3; ++i) d[2 * i] = Vec3::Unit(i), d[2 * i + 1] = -Vec3::Unit(i);
@@ -93,28 +93,43 @@ double PlaceByObjective(const VertexOpContext& ctx, MutableMesh& m, const std::v
         for (int sz = -1; sz <= 1; sz += 2) d[k++] = Vec3(sx, sy, sz) / std::sqrt(3.0);
     return d;
   }();
-  Vec3 p = start;
-  MoveTrial(ctx, m, p);
-  double best = Objective(m.points(), tets, sin_floor, keep);
-  if (best == kRefused) return kRefused;
   const double h_max = 0.25 * scale;
   double h = h_max;
   for (int it = 0; it < 200 && h > 1e-3 * scale; ++it) {
     Vec3 step_best = p;
-    double q_best = best;
+    double q_best = *best;
     for (const Vec3& d : kDirs) {
-      const Vec3 trial = p + h * d;
-      MoveTrial(ctx, m, trial);
-      const double q = Objective(m.points(), tets, sin_floor, keep);
-      if (q > q_best) q_best = q, step_best = trial;
+      Vec3 at;
+      const double q = eval(p + h * d, &at);
+      if (q > q_best) q_best = q, step_best = at, on_step_best();
     }
-    if (q_best > best) {
-      best = q_best, p = step_best;
+    if (q_best > *best) {
+      *best = q_best, p = step_best;
       h = std::min(2 * h, h_max);
     } else {
       h *= 0.5;
     }
   }
+  return p;
+}
+
+// Max-min placement of the trial vertex nv by the objective above: CompassSearch from `start`.
+// Returns the objective at *pos.
+double PlaceByObjective(const VertexOpContext& ctx, MutableMesh& m, const std::vector<Tet>& tets,
+                        double sin_floor, double keep, const Vec3& start, double scale,
+                        Vec3* pos) {
+  Vec3 p = start;
+  MoveTrial(ctx, m, p);
+  double best = Objective(m.points(), tets, sin_floor, keep);
+  if (best == kRefused) return kRefused;
+  p = CompassSearch(
+      p, &best, scale,
+      [&](const Vec3& x, Vec3* at) {
+        *at = x;
+        MoveTrial(ctx, m, x);
+        return Objective(m.points(), tets, sin_floor, keep);
+      },
+      [] {});
   MoveTrial(ctx, m, p);
   *pos = p;
   return best;
@@ -252,7 +267,7 @@ bool VolumeChange(const VertexOpContext& ctx, const MutableMesh& m, const Vertex
 // A new surface vertex of the split of ring's edge placed on the input patch rather than on the
 // edge: where the patch is curved or creased between the edge's ends (a material sheet one tet
 // thick bends over it), a point off the edge opens the wedge the edge's faces make. A compass
-// search as in PlaceByObjective, every trial point projected onto the patch, from `start` (on
+// search (CompassSearch), every trial point projected onto the patch, from `start` (on
 // the edge). A point is wanted only where the budget allows the volume change and the new
 // interface edges' midpoints and triangles' centroids stay within the interface bound of the
 // patch. Returns the objective at *pos (kRefused: none), its volume change in *delta.
@@ -282,38 +297,19 @@ double PlaceOnPatch(const VertexOpContext& ctx, MutableMesh& m, const topology::
         if (!ctx.patches.near(patch, (q + p[joined[e]] + p[joined[i]]) / 3.0, &h)) return kRefused;
     return f;
   };
-  static const std::array<Vec3, 14> kDirs = [] {
-    std::array<Vec3, 14> d;
-    for (int i = 0; i < 3; ++i) d[2 * i] = Vec3::Unit(i), d[2 * i + 1] = -Vec3::Unit(i);
-    int k = 6;
-    for (int sx = -1; sx <= 1; sx += 2)
-      for (int sy = -1; sy <= 1; sy += 2)
-        for (int sz = -1; sz <= 1; sz += 2) d[k++] = Vec3(sx, sy, sz) / std::sqrt(3.0);
-    return d;
-  }();
   const double scale = (m.points()[ring.b] - m.points()[ring.a]).norm();
   Vec3 p = ctx.patches.closest(patch, start, &hint);
   double best = score(p);
   if (best == kRefused) return kRefused;
   *delta = dv;
-  const double h_max = 0.25 * scale;
-  double h = h_max;
-  for (int it = 0; it < 200 && h > 1e-3 * scale; ++it) {
-    Vec3 step_best = p;
-    double q_best = best;
-    for (const Vec3& d : kDirs) {
-      int32_t th = hint;
-      const Vec3 trial = ctx.patches.closest(patch, p + h * d, &th);
-      const double q = score(trial);
-      if (q > q_best) q_best = q, step_best = trial, *delta = dv;
-    }
-    if (q_best > best) {
-      best = q_best, p = step_best;
-      h = std::min(2 * h, h_max);
-    } else {
-      h *= 0.5;
-    }
-  }
+  p = CompassSearch(
+      p, &best, scale,
+      [&](const Vec3& x, Vec3* at) {
+        int32_t th = hint;
+        *at = ctx.patches.closest(patch, x, &th);
+        return score(*at);
+      },
+      [&] { *delta = dv; });
   MoveTrial(ctx, m, p);
   *pos = p;
   return best;
